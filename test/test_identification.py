@@ -47,8 +47,13 @@ def test_era_realizes_a_known_system_and_reports_singular_values():
     d = discrete_state_space(model, s, 1e-3)
     res = era(d.markov_parameters(90), 40, 40)
     assert res.order == 6 and res.gap > 1e6
-    assert np.sort(np.abs(np.linalg.eigvals(res.a))) == pytest.approx(
-        np.sort(np.abs(np.linalg.eigvals(d.a))), rel=1e-8)
+    got, true = np.linalg.eigvals(res.a), np.linalg.eigvals(d.a)
+    # the flexible modes to 1e-8; the rigid rotation is a Jordan block at z = 1, whose
+    # eigenvalues split by ~sqrt(round-off) (measured 4e-7 with numpy 1.26 / OpenBLAS 0.3.23)
+    flex = lambda z: np.sort_complex(z[np.abs(np.angle(z)) > 1e-3])  # noqa: E731
+    assert flex(got) == pytest.approx(flex(true), rel=1e-8)
+    rigid = got[np.abs(np.angle(got)) <= 1e-3]
+    assert rigid.size == 2 and np.max(np.abs(rigid - 1.0)) < 1e-5
     with pytest.raises(ValueError, match="rank <= 5"):
         era(d.markov_parameters(20), 5, 5, order=6)  # the paper's alpha = beta = 5
 
@@ -123,3 +128,122 @@ def test_estimate_serializes_to_json():
     text = json.dumps(d)
     assert json.loads(text)["mass"] == pytest.approx(100.0, rel=1e-4)
     assert len(d["eigenvalues"]) >= 3
+
+
+def _hankel_loops(markov, alpha, beta, shift=0):
+    """The definition: block (i, j) = Y_{1 + shift + i + j}."""
+    count, m, r = markov.shape
+    h = np.empty((alpha * m, beta * r))
+    for i in range(alpha):
+        for j in range(beta):
+            h[i * m:(i + 1) * m, j * r:(j + 1) * r] = markov[1 + shift + i + j]
+    return h
+
+
+@pytest.mark.parametrize("m, r, alpha, beta, shift", [(6, 1, 40, 40, 0), (6, 1, 40, 40, 1),
+                                                     (3, 2, 5, 7, 0), (1, 1, 1, 1, 2),
+                                                     (4, 3, 9, 2, 1)])
+def test_vectorised_hankel_equals_the_loop_definition(m, r, alpha, beta, shift):
+    from payload_id.identification import hankel
+
+    markov = np.random.default_rng(m * 100 + r).normal(size=(alpha + beta + shift + 3, m, r))
+    h = hankel(markov, alpha, beta, shift)
+    assert h.shape == (alpha * m, beta * r) and h.flags.c_contiguous
+    assert np.array_equal(h, _hankel_loops(markov, alpha, beta, shift))
+    with pytest.raises(ValueError, match="Markov parameters"):
+        hankel(markov[:alpha + beta + shift - 1], alpha, beta, shift)
+
+
+def test_era_order_rule_sees_the_realization_svd_once():
+    """``order`` as a callable gets H(0)'s singular values from ERA's own SVD; the realization
+    equals the one with that order given as a number, and choose_order picks the same order
+    from them as from its own SVD."""
+    from payload_id.identification.estimate import Estimate
+    from payload_id.identification.pipeline import choose_order
+
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    ok = okid(w.tau[None], w.y, 1, 82, direct_feedthrough=False)
+    seen = []
+
+    def rule(sv):
+        seen.append(sv)
+        return 6
+
+    a = era(ok.markov, 40, 40, order=rule)
+    b = era(ok.markov, 40, 40, order=6)
+    assert len(seen) == 1 and np.array_equal(seen[0], a.singular_values)
+    for x, y in ((a.a, b.a), (a.b, b.b), (a.c, b.c), (a.d, b.d)):
+        assert np.array_equal(x, y)
+    cfg = IdentifierConfig(PAPER_PLANT, s)
+    e1, e2 = Estimate(method="paper"), Estimate(method="paper")
+    assert choose_order(ok.markov, cfg, e1) == choose_order(ok.markov, cfg, e2, a.singular_values)
+    assert e1.reasons == e2.reasons
+
+
+def test_config_model_is_cached_and_the_config_stays_frozen_and_picklable():
+    import dataclasses
+    import pickle
+
+    cfg = IdentifierConfig(PAPER_PLANT, full_state_sensors(2))
+    assert cfg.model is cfg.model
+    assert IdentifierConfig(PAPER_PLANT, full_state_sensors(2), method="modal").model is cfg.model
+    other = IdentifierConfig(PAPER_PLANT.replace(length=1.2), full_state_sensors(2))
+    assert other.model is not cfg.model and other.model.params == other.plant
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.method = "modal"  # type: ignore[misc]
+    back = pickle.loads(pickle.dumps(cfg))
+    assert back == cfg and back.model.params == cfg.plant
+    assert np.array_equal(back.model.mass_matrix0, ManipulatorModel(PAPER_PLANT).mass_matrix0)
+
+
+def test_frequency_check_uses_the_same_eigenproblem_as_a_new_model():
+    from payload_id.identification.pipeline import _natural_frequencies
+
+    cfg = IdentifierConfig(PAPER_PLANT, full_state_sensors(2))
+    for m, j in ((100.0, 200.0), (150.0, 300.0), (1.0, 0.5)):
+        new = ManipulatorModel(PAPER_PLANT.with_payload(m, j)).natural_frequencies
+        assert np.array_equal(_natural_frequencies(cfg.model, m, j), new)
+
+
+def test_warm_up_runs_every_method_and_leaves_results_unchanged():
+    from payload_id.identification.pipeline import warm_up
+
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s, method="modal")
+    before = identify(w, cfg)
+    spent = warm_up(cfg, methods=("paper", "modal", "ml"))
+    assert isinstance(spent, float) and spent >= 0.0
+    assert warm_up() >= 0.0  # defaults: paper plant, full-state sensors
+    after = identify(w, cfg)
+    assert (after.status, after.mass, after.inertia) == (before.status, before.mass,
+                                                        before.inertia)
+    with pytest.raises(ValueError, match="unknown method"):
+        warm_up(cfg, methods=("fast",))
+    with pytest.raises(ValueError, match="dt"):
+        warm_up(cfg, dt=0.0)
+
+
+def test_system_markov_equals_the_recursion_of_eq_29():
+    from payload_id.identification import system_markov
+
+    def reference(blocks, count, r, m):
+        p = len(blocks) - 1
+        y1 = [b[:, :r] for b in blocks[1:]]
+        y2 = [-b[:, r:] for b in blocks[1:]]
+        out = np.zeros((count, m, r))
+        out[0] = blocks[0]
+        for k in range(1, count):
+            acc = y1[k - 1].copy() if k <= p else np.zeros((m, r))
+            for i in range(1, min(k, p) + 1):
+                acc -= y2[i - 1] @ out[k - i]
+            out[k] = acc
+        return out
+
+    rng = np.random.default_rng(7)
+    for p in (1, 2, 5):
+        for m, r in ((6, 1), (3, 2)):
+            blocks = [rng.normal(size=(m, r))] + [0.3 * rng.normal(size=(m, r + m))
+                                                  for _ in range(p)]
+            assert np.array_equal(system_markov(blocks, 30, r, m), reference(blocks, 30, r, m))

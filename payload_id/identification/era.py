@@ -13,6 +13,7 @@ modes, and span 40 ms, a fifth of the first flexible period.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -36,11 +37,10 @@ def hankel(markov: np.ndarray, alpha: int, beta: int, shift: int = 0) -> np.ndar
     need = alpha + beta + shift
     if count < need:
         raise ValueError(f"need {need} Markov parameters for alpha={alpha}, beta={beta}, got {count}")
-    h = np.empty((alpha * m, beta * r))
-    for i in range(alpha):
-        for j in range(beta):
-            h[i * m:(i + 1) * m, j * r:(j + 1) * r] = markov[1 + shift + i + j]
-    return h
+    # one gather: idx[i, j] = 1 + shift + i + j -> (alpha, beta, m, r) -> (alpha m, beta r)
+    idx = (1 + shift) + np.arange(alpha)[:, None] + np.arange(beta)[None, :]
+    return np.ascontiguousarray(
+        np.asarray(markov, dtype=float)[idx].transpose(0, 2, 1, 3)).reshape(alpha * m, beta * r)
 
 
 def select_order(singular_values: np.ndarray, max_order: int | None = None,
@@ -55,9 +55,13 @@ def select_order(singular_values: np.ndarray, max_order: int | None = None,
     return int(np.argmax(ratios)) + min_order
 
 
-def era(markov: np.ndarray, alpha: int, beta: int, order: int | None = None,
+def era(markov: np.ndarray, alpha: int, beta: int,
+        order: int | Callable[[np.ndarray], int] | None = None,
         max_order: int | None = None) -> EraResult:
-    """Realize {A, B, C, D} from Markov parameters; ``order=None`` picks the largest SV gap."""
+    """Realize {A, B, C, D} from Markov parameters; ``order=None`` picks the largest SV gap.
+
+    ``order`` may also be a callable ``order(singular_values) -> int``: the rule sees the
+    singular values of H(0) from the one SVD that the realization uses (no second SVD)."""
     count, m, r = markov.shape
     if alpha < 1 or beta < 1:
         raise ValueError(f"alpha and beta must be >= 1, got {alpha}, {beta}")
@@ -65,6 +69,8 @@ def era(markov: np.ndarray, alpha: int, beta: int, order: int | None = None,
     h1 = hankel(markov, alpha, beta, 1)
     R, s, St = np.linalg.svd(h0, full_matrices=False)
     rank_cap = min(alpha * m, beta * r)
+    if callable(order):
+        order = int(order(s))
     if order is None:
         order = select_order(s, max_order=max_order if max_order else rank_cap - 1)
     if not 1 <= order <= rank_cap:

@@ -11,6 +11,8 @@ from payload_id.identification.modal import ModalEstimate
 
 OK, WARN, ERROR = "OK", "WARN", "ERROR"
 _LEVEL = {OK: 0, WARN: 1, ERROR: 2}
+#: relative SD at which an estimate carries no information about the payload (ERROR)
+UNINFORMATIVE_RELATIVE_SD = 1.0
 
 
 class IdentificationError(ValueError):
@@ -59,6 +61,27 @@ class Estimate:
         self.reasons.append(reason)
         if _LEVEL[level] > _LEVEL[self.status]:
             self.status = level
+
+    def flag_uncertainty(self, relative_sd: float, max_relative_sd: float) -> None:
+        """Judge the precision: ``relative_sd`` = max(SD_m / m, SD_J / J).
+
+        Above ``max_relative_sd``: WARN (uncertain). At or above
+        :data:`UNINFORMATIVE_RELATIVE_SD` (or NaN) the window says nothing about the payload:
+        ERROR, the values are withheld (NaN); typically the excitation is too weak for the
+        window or the noise too large.
+        """
+        self.quality["relative_sd"] = relative_sd
+        if relative_sd <= max_relative_sd:
+            return
+        why = "excitation too weak for the window, or too much noise"
+        if not relative_sd < UNINFORMATIVE_RELATIVE_SD:
+            self.flag(ERROR, f"uninformative: relative SD {100 * relative_sd:.3g} % >= "
+                      f"{100 * UNINFORMATIVE_RELATIVE_SD:.3g} % ({why}); estimate withheld "
+                      f"(was {self.mass:.4g} kg, {self.inertia:.4g} kg m^2)")
+            self.mass = self.inertia = math.nan
+            return
+        self.flag(WARN, f"uncertain: relative SD {100 * relative_sd:.3g} % > "
+                  f"{100 * max_relative_sd:.3g} % ({why})")
 
     @property
     def flexible_modes(self) -> list[ModalEstimate]:

@@ -92,11 +92,19 @@ def system_markov(blocks: list[np.ndarray], count: int, r: int, m: int) -> np.nd
     p = len(blocks) - 1
     y1 = [b[:, :r] for b in blocks[1:]]          # Ybar_i^(1)
     y2 = [-b[:, r:] for b in blocks[1:]]         # Ybar_i^(2)  (the output block is -Ybar^(2))
+    neg_y2_1 = -y2[0] if p else None             # exact: (-A) x == -(A x) in IEEE arithmetic
     out = np.zeros((count, m, r))
     out[0] = blocks[0]
     for k in range(1, count):
-        acc = y1[k - 1].copy() if k <= p else np.zeros((m, r))
-        for i in range(1, min(k, p) + 1):
-            acc -= y2[i - 1] @ out[k - i]
-        out[k] = acc
+        if k <= p:
+            acc = y1[k - 1].copy()
+            for i in range(1, k + 1):
+                acc -= y2[i - 1] @ out[k - i]
+            out[k] = acc
+        else:
+            # Y_k = -sum_i Ybar_i^(2) Y_{k-i}, accumulated in the same order as above
+            acc = out[k]
+            np.matmul(neg_y2_1, out[k - 1], out=acc)
+            for i in range(2, p + 1):
+                acc -= y2[i - 1] @ out[k - i]
     return out

@@ -58,6 +58,7 @@ def solve_payload(xi: np.ndarray, delta: np.ndarray) -> PayloadFit:
     if rank == 2:
         cov_s = s2 * np.linalg.inv(xs.T @ xs)
         cov = cov_s / np.outer(scale, scale)
+        cov = 0.5 * (cov + cov.T)  # inv() of a symmetric matrix is symmetric only to round-off
     else:
         cov = np.full((2, 2), np.inf)
     return PayloadFit(float(w[0]), float(w[1]), cov, cond, xi.shape[0],

@@ -66,6 +66,33 @@ class Window:
         return int(self.t.size)
 
 
+_MODELS: dict[PlantParameters, ManipulatorModel] = {}
+
+
+def _model_for(plant: PlantParameters) -> ManipulatorModel:
+    """A cached :class:`ManipulatorModel` per (hashable, frozen) :class:`PlantParameters`."""
+    try:
+        model = _MODELS.get(plant)
+    except TypeError:  # an unhashable plant: no cache
+        return ManipulatorModel(plant)
+    if model is None:
+        if len(_MODELS) > 64:
+            _MODELS.clear()
+        model = _MODELS[plant] = ManipulatorModel(plant)
+    return model
+
+
+def _natural_frequencies(model: ManipulatorModel, mass: float, inertia: float) -> np.ndarray:
+    """Undamped natural frequencies of ``model``'s link carrying (mass, inertia): the same
+    computation as ``ManipulatorModel(plant.with_payload(mass, inertia)).natural_frequencies``
+    (eigh(K, M0)), without rebuilding the mode-shape integrals."""
+    import scipy.linalg
+
+    w2, _ = scipy.linalg.eigh(model.stiffness_matrix,
+                              model.mass_matrix_at(float(mass), float(inertia)))
+    return np.sqrt(np.clip(w2, 0.0, None))
+
+
 @dataclass(frozen=True)
 class IdentifierConfig:
     """Prior knowledge and settings of the identifier.
@@ -105,11 +132,13 @@ class IdentifierConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         if self.order is not None and self.order < 1:
             raise ValueError(f"order must be >= 1 or None, got {self.order}")
-        self.sensors.validate_for(ManipulatorModel(self.plant))
+        self.sensors.validate_for(_model_for(self.plant))
 
     @property
     def model(self) -> ManipulatorModel:
-        return ManipulatorModel(self.plant)
+        """The plant's :class:`ManipulatorModel`, shared by every config with equal ``plant``
+        (building one evaluates the mode-shape integrals; the model is read-only)."""
+        return _model_for(self.plant)
 
     @property
     def expected_order(self) -> int:
@@ -128,6 +157,32 @@ class IdentifierConfig:
 
     def replace(self, **changes: Any) -> "IdentifierConfig":
         return replace(self, **changes)
+
+
+#: a channel is saturated when it sits at its extreme value (its maximum or its minimum,
+#: exactly) for at least this many consecutive samples and this fraction of the window: a
+#: clipped sensor plateaus, a continuous signal touches its extreme at a single sample (an
+#: encoder quantised to 1e-5 rad stays within one count of a 0.1 rad peak for about 8 samples
+#: at 1 kHz, below the limit).
+SATURATION_MIN_SAMPLES = 20
+SATURATION_FRACTION = 0.005
+
+
+def saturation(row: np.ndarray, at_least: int = 1) -> tuple[int, float]:
+    """(longest run of consecutive samples exactly at the row's maximum or minimum, that value);
+    (0, nan) when fewer than ``at_least`` samples sit at either extreme (the cheap common case)."""
+    best, value = 0, math.nan
+    for v in (row.max(), row.min()):
+        hit = row == v
+        if np.count_nonzero(hit) < at_least:
+            continue
+        at = np.concatenate(([False], hit, [False]))
+        edges = np.flatnonzero(np.diff(at.astype(np.int8)))
+        runs = edges[1::2] - edges[::2]
+        n = int(runs.max()) if runs.size else 0
+        if n > best:
+            best, value = n, float(v)
+    return best, value
 
 
 def check_window(window: Window, config: IdentifierConfig, est: Estimate) -> float | None:
@@ -176,6 +231,15 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate) -> flo
     if dead:
         est.flag(ERROR, f"dead (constant) channel(s) {dead}")
         return None
+    # the torque is not checked: a commanded input may be piecewise constant (PRBS, steps)
+    limit = max(SATURATION_MIN_SAMPLES, int(math.ceil(SATURATION_FRACTION * K)))
+    clipped = [f"{n} ({k} samples at {v:.6g})" for n, (k, v) in
+               zip(config.sensors.names, (saturation(row, limit) for row in window.y))
+               if k >= limit]
+    if clipped:
+        est.flag(ERROR, "saturated (clipped) channel(s): " + ", ".join(clipped)
+                 + "; the model is linear in the measurements, a clipped record biases it")
+        return None
     est.quality["tau_rms"] = tau_rms
     # persistency of excitation: the input lags that enter the observer regressor must be
     # linearly independent, or the least squares has a null space (wrong Markov parameters)
@@ -192,12 +256,17 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate) -> flo
     return dt
 
 
-def choose_order(markov: np.ndarray, config: IdentifierConfig, est: Estimate) -> int:
+def choose_order(markov: np.ndarray, config: IdentifierConfig, est: Estimate,
+                 singular_values: np.ndarray | None = None) -> int:
     """The model's 2N when the singular values support it (s_2N / s_2N+1 >= 10), else the
-    largest gap, flagged."""
-    from payload_id.identification.era import hankel
+    largest gap, flagged. ``singular_values``: those of H(0) when already computed (ERA passes
+    its own, so the Hankel SVD is done once)."""
+    if singular_values is None:
+        from payload_id.identification.era import hankel
 
-    s = np.linalg.svd(hankel(markov, config.era_alpha, config.era_beta), compute_uv=False)
+        s = np.linalg.svd(hankel(markov, config.era_alpha, config.era_beta), compute_uv=False)
+    else:
+        s = np.asarray(singular_values, dtype=float)
     n = config.expected_order
     if n < len(s):
         gap = s[n - 1] / max(s[n], s[0] * 1e-300)
@@ -239,7 +308,7 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
     est.quality["okid_fit"] = ok.fit
     try:
         real = era(ok.markov, config.era_alpha, config.era_beta,
-                   order=config.order or choose_order(ok.markov, config, est))
+                   order=config.order or (lambda sv: choose_order(ok.markov, config, est, sv)))
     except (ValueError, np.linalg.LinAlgError) as exc:
         est.flag(ERROR, f"ERA failed: {exc}")
         return est
@@ -277,15 +346,60 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
                  f"{fit.inertia:.4g} kg m^2 (both must be > 0)")
         est.mass = est.inertia = math.nan
         return est
-    rel = max(est.sd_mass / abs(fit.mass), est.sd_inertia / abs(fit.inertia))
-    est.quality["relative_sd"] = rel
-    if not rel <= config.max_relative_sd:
-        est.flag(WARN, f"uncertain: relative SD {100 * rel:.3g} % > {100 * config.max_relative_sd:.3g} %")
+    est.flag_uncertainty(max(est.sd_mass / abs(fit.mass), est.sd_inertia / abs(fit.inertia)),
+                         config.max_relative_sd)
+    if est.status == ERROR:
+        return est
     # physical consistency: the model with the estimate must reproduce the identified frequencies
-    pred = ManipulatorModel(config.plant.with_payload(fit.mass, fit.inertia)).natural_frequencies[1:]
+    pred = _natural_frequencies(model, fit.mass, fit.inertia)[1:]
     mism = [abs(m.omega - pred[np.argmin(np.abs(pred - m.omega))]) / m.omega for m in flexible]
     est.quality["frequency_mismatch"] = float(max(mism))
     if max(mism) > config.max_frequency_mismatch:
         est.flag(WARN, f"the model with the estimated payload misses an identified frequency by "
                  f"{100 * max(mism):.3g} % (model mismatch or spurious mode)")
     return est
+
+
+def warm_up(config: IdentifierConfig | None = None, dt: float = 1e-3, seconds: float = 0.5,
+            methods: Sequence[str] | None = None) -> float:
+    """Pay the one-off costs of a process's first window before the first real one arrives;
+    returns the seconds it took.
+
+    The first ``identify()`` in a process costs ~1 s more than the others: the ``modal`` and
+    ``ml`` stages import scipy.signal / scipy.optimize / scipy.stats lazily, and the models
+    (mode-shape integrals, the output-error model for this plant, sensors and ``dt``) are built
+    and cached on first use. A node calls this once at start: it imports those modules and runs
+    :func:`identify` once per method (default: ``config.method``) on a short noise-free
+    simulated window (``seconds`` of the paper's torque burst at sample time ``dt``) of the
+    configuration's plant and sensors (default: the paper plant, full-state sensors). The
+    estimates are discarded; nothing here raises for an identification that fails on the
+    short window (only for invalid arguments)."""
+    import importlib
+    import time as _time
+
+    t0 = _time.perf_counter()
+    if config is None:
+        from payload_id.model.parameters import PAPER_PLANT
+        from payload_id.model.sensors import full_state_sensors
+
+        config = IdentifierConfig(PAPER_PLANT, full_state_sensors(PAPER_PLANT.n_modes))
+    if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    todo = tuple(methods) if methods is not None else (config.method,)
+    bad = [m for m in todo if m not in METHODS]
+    if bad:
+        raise ValueError(f"unknown method(s) {bad}; choose from {METHODS}")
+    for name in ("scipy.linalg", "scipy.signal", "scipy.optimize", "scipy.stats",
+                 "payload_id.identification.robust", "payload_id.identification.refine"):
+        importlib.import_module(name)
+    from payload_id.simulation import PaperBurst, simulate
+
+    n = max(int(round(seconds / dt)), config.era_alpha + config.era_beta + 4)
+    rec = simulate(config.model, config.sensors, PaperBurst(), n * dt, dt)
+    window = Window(rec.t, rec.tau, rec.y, config.sensors.names)
+    for m in todo:
+        try:
+            identify(window, config.replace(method=m))
+        except Exception:  # noqa: BLE001 - a warm-up must never stop a node
+            pass
+    return _time.perf_counter() - t0

@@ -53,6 +53,36 @@ from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
 
 
+def _scipy_linear_filter():
+    """scipy's compiled IIR filter, the function ``scipy.signal.lfilter(b, a, x)`` ends in for
+    a denominator of order >= 1 and no initial state, or None if this scipy has another one
+    (checked on a small input: the same bytes as lfilter)."""
+    try:
+        from scipy.signal._sigtools import _linear_filter
+    except ImportError:
+        return None
+    try:
+        x = np.sin(np.arange(64.0))
+        b, a = [0.0, 0.3, -0.1], [1.0, -1.5, 0.7]
+        ok = np.array_equal(_linear_filter(np.atleast_1d(b), np.atleast_1d(a), x, -1),
+                            scipy.signal.lfilter(b, a, x))
+    except Exception:  # noqa: BLE001 - another signature: use the public function
+        return None
+    return _linear_filter if ok else None
+
+
+_LINEAR_FILTER = _scipy_linear_filter()
+
+
+def _lfilter(b: list[float], a: list[float], x: np.ndarray) -> np.ndarray:
+    """``scipy.signal.lfilter(b, a, x)`` for a 1-d float64 ``x`` and len(a) > 1: the same
+    compiled filter, without the public wrapper's per-call dispatch (which costs more than
+    filtering a 1.8 s window)."""
+    if _LINEAR_FILTER is None:
+        return scipy.signal.lfilter(b, a, x)
+    return _LINEAR_FILTER(np.atleast_1d(b), np.atleast_1d(a), x, -1)
+
+
 class OutputErrorModel:
     """Fast exact-ZOH simulation of the linearized plant as a function of (m_e, J_e).
 
@@ -155,7 +185,7 @@ class OutputErrorModel:
         two_zw = 2.0 * self.zeta * omega
         pd = self.cd @ v - (self.ca @ v) * (omega**2)[None, :]
         pv = self.cv @ v - (self.ca @ v) * two_zw[None, :]
-        f = np.outer(self.ca @ v @ g, u)
+        f = (self.ca @ v @ g)[:, None] * u[None, :]  # np.outer
         tk = np.arange(K) * dt
         if need_free:
             o_modal = np.empty((self.n_out, K, 2 * N))
@@ -170,13 +200,15 @@ class OutputErrorModel:
                     b1 = 2.0 * math.sin(0.5 * omega[j] * dt) ** 2 / omega[j] ** 2
             b1, b2 = b1 * g[j], b2 * g[j]
             den = [1.0, -(a11 + a22), a11 * a22 - a12 * a21]
-            xi = scipy.signal.lfilter([0.0, b1, a12 * b2 - a22 * b1], den, u)
-            xid = scipy.signal.lfilter([0.0, b2, a21 * b1 - a11 * b2], den, u)
-            f += np.outer(pd[:, j], xi) + np.outer(pv[:, j], xid)
+            xi = _lfilter([0.0, b1, a12 * b2 - a22 * b1], den, u)
+            xid = _lfilter([0.0, b2, a21 * b1 - a11 * b2], den, u)
+            # outer products by broadcasting (what np.outer computes, without its overhead)
+            pdj, pvj = pd[:, j, None], pv[:, j, None]
+            f += pdj * xi[None, :] + pvj * xid[None, :]
             if need_free:
                 p11, p12, p21, p22 = self._mode_matrices(float(omega[j]), tk)
-                o_modal[:, :, j] = np.outer(pd[:, j], p11) + np.outer(pv[:, j], p21)
-                o_modal[:, :, N + j] = np.outer(pd[:, j], p12) + np.outer(pv[:, j], p22)
+                o_modal[:, :, j] = pdj * p11[None, :] + pvj * p21[None, :]
+                o_modal[:, :, N + j] = pdj * p12[None, :] + pvj * p22[None, :]
         if not need_free:
             return f, None
         if modal:
@@ -479,11 +511,10 @@ def identify_ml(window, config, start=None):
     if not np.all(np.isfinite(est.covariance)):
         est.flag(WARN, "the data do not determine both parameters (singular Fisher information)")
     else:
-        rel = max(est.sd_mass / est.mass, est.sd_inertia / est.inertia)
-        q["relative_sd"] = rel
-        if not rel <= config.max_relative_sd:
-            est.flag(WARN, f"uncertain: relative SD {100 * rel:.3g} % > "
-                     f"{100 * config.max_relative_sd:.3g} %")
+        est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
+                             config.max_relative_sd)
+        if est.status == ERROR:
+            return est
         # distance from the modal start in the modal stage's own SDs (it is the less precise)
         sd_start = np.sqrt(np.abs(np.diag(np.asarray(start.covariance, float))))
         if np.all(np.isfinite(sd_start)) and np.all(sd_start > 0):

@@ -47,7 +47,7 @@ precision (paper scenario: 1-4 x the CRLB) and buys robustness (the nonlinear pl
 0.05 %, where the ML, which reads the high modes' phase, is 20 % off and flagged). "all": every
 mode's frequency tied to the payload, the estimate reaches the CRLB.
 
-Cost: ~20-30 ms per 1.8 s window (docs/accuracy.md).
+Cost: ~15 ms per 1.8 s window with 6 channels on one core (benchmarks/results/bench.md).
 
 Quality: the minimum-distance misfit is chi-square distributed when the model is right; its
 normalised excess and the gap between w_1_hat and the model's w_1 at the estimate (in SDs) are
@@ -64,7 +64,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from payload_id.identification.refine import OutputErrorModel
+from payload_id.identification.refine import OutputErrorModel, _lfilter
 
 
 # --------------------------------------------------------------------------------------------
@@ -85,8 +85,8 @@ def _zoh_mode(omega: float, zeta: float, dt: float, u: np.ndarray) -> tuple[np.n
         b1 = (1.0 - a11) / omega**2 if zeta > 0 else 2.0 * math.sin(0.5 * omega * dt) ** 2 / omega**2
         b2 = a12
     den = [1.0, -(a11 + a22), a11 * a22 - a12 * a21]
-    f = scipy.signal.lfilter([0.0, b1, a12 * b2 - a22 * b1], den, u)
-    g = scipy.signal.lfilter([0.0, b2, a21 * b1 - a11 * b2], den, u)
+    f = _lfilter([0.0, b1, a12 * b2 - a22 * b1], den, u)
+    g = _lfilter([0.0, b2, a21 * b1 - a11 * b2], den, u)
     return f, g
 
 
@@ -121,8 +121,14 @@ def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
     """The basis; ``deriv_mode`` appends d/dw of that mode's four columns (cos, sin, F, G), so
     that a model frequency w(theta) near the basis frequency is represented to first order."""
     K = u.size
-    t = np.arange(K) * dt
-    cols = [np.ones(K), t]
+    tkey = ("t", K, dt)
+    if cache is not None and tkey in cache:
+        ones, t = cache[tkey]
+    else:
+        ones, t = np.ones(K), np.arange(K) * dt
+        if cache is not None:
+            cache[tkey] = (ones, t)
+    cols = [ones, t]
     for j in free_modes:
         w = float(omegas[j])
         key = ("free", w, zeta)
@@ -130,8 +136,12 @@ def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
             cols += cache[key]
             continue
         s, wd = zeta * w, w * math.sqrt(1.0 - zeta * zeta)
-        e = np.exp(-s * t) if s > 0 else 1.0
-        pair = [e * np.cos(wd * t), e * np.sin(wd * t)]
+        x = wd * t
+        if s > 0:
+            e = np.exp(-s * t)
+            pair = [e * np.cos(x), e * np.sin(x)]
+        else:  # undamped: e = 1 exactly
+            pair = [np.cos(x), np.sin(x)]
         if cache is not None:
             cache[key] = pair
         cols += pair
@@ -170,10 +180,11 @@ def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
         if cache is not None:
             cache[key] = quad
         cols += quad
-    b = np.column_stack(cols)
+    b = np.vstack(cols).T.copy()  # = np.column_stack(cols) (C order), in two fast copies
     scale = np.sqrt(np.einsum("ij,ij->j", b, b))
     scale = np.where(scale > 0, scale, 1.0)
-    return ModalBasis(b / scale, scale, np.asarray(omegas, float), list(free_modes),
+    b /= scale  # b is a fresh array: normalise in place
+    return ModalBasis(b, scale, np.asarray(omegas, float), list(free_modes),
                       list(forced_modes), tau_column, static, deriv)
 
 
@@ -192,26 +203,35 @@ class _Reduced:
     rank_full: int = 0               # rank of the whole basis (residual dof = K - rank_full)
 
 
-def _reduce(basis: ModalBasis, y: np.ndarray, nuisance: list[int] | None = None) -> _Reduced:
-    """Normal equations of the per-channel fit on ``basis``; columns in ``nuisance`` get free
-    per-channel coefficients and are profiled out of the metric (Schur complement)."""
-    b = basis.b
+def _fit(b: np.ndarray, y: np.ndarray):
+    """The per-channel least-squares fit of ``y`` (m, K) on the columns of ``b`` (K, nb):
+    (Gram S, h = y b, eigenvalues and vectors of S on its numerical range, root-coordinates
+    of the data, residual energies |y_i - fit_i|^2 computed directly)."""
     gram = b.T @ b
     h = y @ b
     lam, vec = np.linalg.eigh(gram)
     keep = lam > lam[-1] * 1e-12
     lam_k, vec_k = lam[keep], vec[:, keep]
-    yy = np.einsum("ij,ij->i", y, y)
     zf = (h @ vec_k) / np.sqrt(lam_k)[None, :]
     coef = (zf / np.sqrt(lam_k)[None, :]) @ vec_k.T         # least-squares coefficients (m, nb)
     e = y - coef @ b.T                                     # direct: no cancellation
     resid2 = np.einsum("ij,ij->i", e, e)
-    rank = int(keep.sum())
+    return gram, h, lam_k, vec_k, zf, resid2
+
+
+def _reduce(basis: ModalBasis, y: np.ndarray, nuisance: list[int] | None = None) -> _Reduced:
+    """Normal equations of the per-channel fit on ``basis``; columns in ``nuisance`` get free
+    per-channel coefficients and are profiled out of the metric (Schur complement)."""
+    b = basis.b
+    gram, h, lam_k, vec_k, zf, resid2 = _fit(b, y)
+    yy = np.einsum("ij,ij->i", y, y)
+    rank = int(lam_k.size)
     if not nuisance:
         return _Reduced(gram, h, yy, np.sqrt(lam_k)[:, None] * vec_k.T, zf, resid2, rank,
                         None, rank)
     nu = np.asarray(sorted(nuisance))
-    cols = np.setdiff1d(np.arange(b.shape[1]), nu)
+    skip = set(nu.tolist())
+    cols = np.array([c for c in range(b.shape[1]) if c not in skip], dtype=np.intp)
     gnn = gram[np.ix_(nu, nu)]
     gnk = gram[np.ix_(nu, cols)]
     t = np.linalg.pinv(gnn, rcond=1e-12) @ gnk
@@ -229,10 +249,24 @@ def _vp_cost(omega1: float, j1: int, omegas: np.ndarray, model: OutputErrorModel
              free_modes, forced_modes, tau_col, static, cache) -> float:
     om = np.array(omegas, float)
     om[j1] = omega1
-    basis = modal_basis(om, model.zeta, model.dt, u, free_modes, forced_modes, tau_col, static,
-                        cache)
-    red = _reduce(basis, y)
-    return float(np.sum(red.resid2 * w**2))
+    # the residual energies do not depend on the weights w: a basis already reduced (the VP
+    # optimum re-evaluated with new weights, the pass's start basis) is not reduced again
+    key = _resid2_key(om, free_modes, forced_modes, tau_col, static)
+    resid2 = cache.get(key) if cache is not None else None
+    if resid2 is None:
+        basis = modal_basis(om, model.zeta, model.dt, u, free_modes, forced_modes, tau_col,
+                            static, cache)
+        resid2 = _fit(basis.b, y)[5]
+        if cache is not None:
+            cache[key] = resid2
+    return float(np.sum(resid2 * w**2))
+
+
+def _resid2_key(om, free_modes, forced_modes, tau_col, static) -> tuple:
+    """Cache key of the residual energies of the per-channel fit on one basis (no derivative
+    columns, no nuisance), for one stage's data."""
+    return ("resid2", tuple(float(x) for x in om), tuple(free_modes), tuple(forced_modes),
+            bool(tau_col), bool(static))
 
 
 # --------------------------------------------------------------------------------------------
@@ -267,24 +301,32 @@ class _Predictor:
         L[:, :, 1, 1] = pd[:, :, 0]
         col = 2
         rz = math.sqrt(1.0 - zeta * zeta)
-        free_col, forced_col = {}, {}
-        for k, j in enumerate(bs.free_modes):
+        # all free modes at once (k-th free mode j: columns 2 + 2k, 3 + 2k; amplitudes the same)
+        fm = bs.free_modes
+        free_col = {j: 2 + 2 * k for k, j in enumerate(fm)}
+        if fm:
+            jj = np.asarray(fm)
+            c0 = 2 + 2 * np.arange(len(fm))
             # the model's own frequency (the basis frequency only places the columns)
-            s = (zeta * omega[:, j])[:, None]
-            wd = (rz * omega[:, j])[:, None]
-            ia, ib = 2 + 2 * k, 3 + 2 * k
+            s = (zeta * omega[:, jj])[:, None, :]                     # (B, 1, F)
+            wd = (rz * omega[:, jj])[:, None, :]
+            pdj, pvj = pd[:, :, jj], pv[:, :, jj]                      # (B, m, F)
             # xi = A c + B s; xi' = (-s A + wd B) c + (-s B - wd A) s
-            L[:, :, col, ia] = pd[:, :, j] - s * pv[:, :, j]
-            L[:, :, col, ib] = wd * pv[:, :, j]
-            L[:, :, col + 1, ia] = -wd * pv[:, :, j]
-            L[:, :, col + 1, ib] = pd[:, :, j] - s * pv[:, :, j]
-            free_col[j] = col
-            col += 2
-        for j in bs.forced_modes:
-            f[:, :, col] = pd[:, :, j] * g[:, None, j]
-            f[:, :, col + 1] = pv[:, :, j] * g[:, None, j]
-            forced_col[j] = col
-            col += 2
+            same = pdj - s * pvj
+            L[:, :, c0, c0] = same
+            L[:, :, c0, c0 + 1] = wd * pvj
+            L[:, :, c0 + 1, c0] = -wd * pvj
+            L[:, :, c0 + 1, c0 + 1] = same
+            col += 2 * len(fm)
+        fo = bs.forced_modes
+        forced_col = {j: col + 2 * k for k, j in enumerate(fo)}
+        if fo:
+            jj = np.asarray(fo)
+            c0 = col + 2 * np.arange(len(fo))
+            gj = g[:, None, jj]                                        # (B, 1, F)
+            f[:, :, c0] = pd[:, :, jj] * gj
+            f[:, :, c0 + 1] = pv[:, :, jj] * gj
+            col += 2 * len(fo)
         if bs.tau_column:
             ff = np.einsum("bik,bk->bi", cav, g)
             if bs.static:  # quasi-static response of the modes without a forced column
@@ -348,10 +390,14 @@ def _gauss_newton(fun_batch, theta0, max_iter=50, tol=1e-10, chi2_step=1e-6):
     lam = 1e-4
     r = None
     it = 0
+    rb_next = None
     for it in range(1, max_iter + 1):
         h = 1e-6 * np.maximum(np.abs(theta), 1e-6)
-        batch = np.vstack([theta, theta + [h[0], 0.0], theta + [0.0, h[1]]])
-        rb = fun_batch(batch)
+        if rb_next is None:
+            batch = np.vstack([theta, theta + [h[0], 0.0], theta + [0.0, h[1]]])
+            rb = fun_batch(batch)
+        else:
+            rb, rb_next = rb_next, None
         r = rb[0]
         cost = float(r @ r)
         jac = np.column_stack([(rb[1] - r) / h[0], (rb[2] - r) / h[1]])
@@ -365,7 +411,11 @@ def _gauss_newton(fun_batch, theta0, max_iter=50, tol=1e-10, chi2_step=1e-6):
                 continue
             cand = theta + step
             if np.all(cand > 0):
-                rc = fun_batch(cand[None])[0]
+                # the candidate together with the next iteration's difference points (the same
+                # h as the next iteration computes): an accepted step needs no second call
+                hc = 1e-6 * np.maximum(np.abs(cand), 1e-6)
+                rb_next = fun_batch(np.vstack([cand, cand + [hc[0], 0.0], cand + [0.0, hc[1]]]))
+                rc = rb_next[0]
                 cc = float(rc @ rc)
                 if cc <= cost:
                     ok = True
@@ -433,6 +483,9 @@ def _omega_band(model: OutputErrorModel, j: int, rigid_frequency: float) -> tupl
     return max(lo * 0.98, rigid_frequency), hi * 1.02
 
 
+_PERIODOGRAM_CACHE: dict = {}   # (K, nfft, dt) -> (Hann taper, frequency grid [rad/s])
+
+
 def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
     """Peak of the weighted residual periodogram after the rigid + quasi-static fit."""
     om = np.zeros(model.n_dof)
@@ -441,9 +494,16 @@ def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
     res = (y.T - basis.b @ coef).T * w[:, None]
     K = u.size
     nfft = 1 << int(math.ceil(math.log2(8 * K)))
-    spec = np.abs(np.fft.rfft(res * np.hanning(K)[None, :], n=nfft, axis=1)) ** 2
+    key = (K, nfft, float(model.dt))
+    taper_freq = _PERIODOGRAM_CACHE.get(key)
+    if taper_freq is None:
+        if len(_PERIODOGRAM_CACHE) > 16:
+            _PERIODOGRAM_CACHE.clear()
+        taper_freq = _PERIODOGRAM_CACHE[key] = (np.hanning(K)[None, :],
+                                                2 * np.pi * np.fft.rfftfreq(nfft, model.dt))
+    taper, freq = taper_freq
+    spec = np.abs(np.fft.rfft(res * taper, n=nfft, axis=1)) ** 2
     p = spec.sum(axis=0)
-    freq = 2 * np.pi * np.fft.rfftfreq(nfft, model.dt)
     sel = (freq >= band[0]) & (freq <= band[1])
     if not sel.any():
         raise ModalStageError(f"the possible band of the first flexible frequency "
@@ -507,6 +567,7 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             # where the quasi-static approximation leaves signal in the residual)
             b0 = modal_basis(om, model.zeta, dt, u, free_modes, forced_modes, tau_col, False, cache)
             r0 = _reduce(b0, y)
+            cache[_resid2_key(om, free_modes, forced_modes, tau_col, False)] = r0.resid2
             w = 1.0 / (np.sqrt(np.maximum(r0.resid2 / max(K - r0.rank, 1), 1e-300)) + 1e-13 * rms)
         if search:
             if passes == 1:
@@ -667,8 +728,16 @@ def _start_on_frequency_curve(model: OutputErrorModel, mode: int, w_hat: float, 
     j_ref = float(model.m_link[0, 0])                                 # rho L^3 / 3
     ratios = 10.0 ** np.linspace(-4.0, 4.0, 25)
     scales = 10.0 ** np.linspace(-5.0, 6.0, 45)
-    th = np.array([[m_ref * s, j_ref * r * s] for r in ratios for s in scales])
-    wg = _frequencies_batch(model, th)[:, mode].reshape(len(ratios), len(scales))
+    # the grid's frequencies depend on the model only: computed once per model
+    grid = getattr(model, "_start_grid", None)
+    if grid is None:
+        th = np.array([[m_ref * s, j_ref * r * s] for r in ratios for s in scales])
+        grid = (th, _frequencies_batch(model, th))
+        try:
+            model._start_grid = grid
+        except AttributeError:  # a model without an instance dict: no cache
+            pass
+    wg = grid[1][:, mode].reshape(len(ratios), len(scales))
     cands = []
     for i, r in enumerate(ratios):
         wr = wg[i]
@@ -810,10 +879,10 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
         return
     est.mass, est.inertia = float(theta[0]), float(theta[1])
     est.covariance = np.asarray(res.covariance, float)
-    rel = max(est.sd_mass / est.mass, est.sd_inertia / est.inertia)
-    q["relative_sd"] = rel
-    if not rel <= config.max_relative_sd:
-        est.flag(WARN, f"uncertain: relative SD {100 * rel:.3g} % > {100 * config.max_relative_sd:.3g} %")
+    est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
+                         config.max_relative_sd)
+    if est.status == ERROR:
+        return
     floor = float(option(config, "mismatch_floor", 1e-5))
     if _stat_tests_apply(noise_rel, floor):
         zmax = float(option(config, "max_misfit_z", 5.0))
