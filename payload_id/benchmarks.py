@@ -687,49 +687,105 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
     return out
 
 
+def _err_text(e: Any) -> str:
+    """A payload error [%] for the SRIM comparison (None: no physical estimate)."""
+    if e is None:
+        return "no physical estimate"
+    return f"{_f(e)} %" + (" (rounding level)" if e < 100 * EQUAL_ERROR_FLOOR else "")
+
+
+def _none_as_accurate(r: dict[str, Any]) -> str:
+    if r.get("srim_most_accurate_err_pct") is None:
+        return "no SRIM (A,C) configuration gives a physical estimate"
+    return (f"no SRIM (A,C) configuration reaches its accuracy (most accurate "
+            f"{r.get('srim_most_accurate')}: {_err_text(r.get('srim_most_accurate_err_pct'))})")
+
+
 def _srim_verdict(conditions: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per condition: the SRIM configuration with the smallest payload error (ties: fastest);
-    the fastest payload_id method whose error is equal or smaller, and the speed ratio."""
+    """Per condition, the payload_id methods against the SRIM (A,C) configurations, two ways:
+
+    A. against the *fastest* SRIM configuration: ours = the fastest payload_id method whose
+       payload error is equal or smaller (physical estimate); ratio t_SRIM / t_ours;
+    B. against the *cheapest SRIM configuration as accurate as ours*: for the same ours, the
+       fastest SRIM configuration whose error is equal or smaller than ours (none: said so).
+
+    Errors below ``EQUAL_ERROR_FLOOR`` count as equal (both at rounding level). The target
+    (strict reading) is met in a condition when ours is >= 3x faster than the SRIM
+    configuration compared *and* at least as accurate: in A by construction of ours, in B only
+    when the two errors are equal. The target is met when A is met in every condition (the
+    fastest SRIM configuration is the hardest to be 3x faster than)."""
     rows = []
+    floor = 100 * EQUAL_ERROR_FLOOR  # errors below this are rounding: equal
+
+    def err(v):  # for comparisons
+        e = v.get("payload_err_pct_median")
+        return math.inf if e is None else max(e, floor)
+
+    def raw(v):  # for the report (None: no physical estimate)
+        return _num(v.get("payload_err_pct_median"))
+
+    def ms(v):
+        return v["time"]["median_ms"]
+
     for c in conditions:
-        ms = c["methods"]
-        srim = [(k, v) for k, v in ms.items() if k.startswith("mdof SRIM") and "(A,C)" in k]
-        ours = [(k, v) for k, v in ms.items() if k.startswith("payload_id")]
-        if not srim or not ours:
+        methods = c["methods"]
+        srim = [(k, v) for k, v in methods.items() if k.startswith("mdof SRIM") and "(A,C)" in k]
+        ours_all = [(k, v) for k, v in methods.items() if k.startswith("payload_id")]
+        if not srim or not ours_all:
             continue
-
-        def err(v):
-            e = v.get("payload_err_pct_median")
-            return math.inf if e is None else e
-
-        floor = 100 * EQUAL_ERROR_FLOOR  # errors below this are rounding: equal
-        best_k, best_v = min(srim, key=lambda kv: (max(err(kv[1]), floor),
-                                                   kv[1]["time"]["median_ms"]))
-        full_k = next((k for k in ms if k.startswith("mdof SRIM") and "(A,B,C,D)" in k), None)
-        tol = max(err(best_v), floor)
-        # equal or better, and an estimate at all (no estimate is never "as accurate")
-        fit = [(k, v) for k, v in ours if math.isfinite(err(v)) and err(v) <= tol]
-        row = {"excitation": c["excitation"], "noise": c["noise"], "srim": best_k,
-               "srim_ms": best_v["time"]["median_ms"], "srim_err_pct": _num(err(best_v)),
-               "srim_full": full_k,
-               "srim_full_ms": ms[full_k]["time"]["median_ms"] if full_k else None}
+        fast_k, fast_v = min(srim, key=lambda kv: ms(kv[1]))
+        full_k = next((k for k in methods if k.startswith("mdof SRIM") and "(A,B,C,D)" in k),
+                      None)
+        row: dict[str, Any] = {
+            "excitation": c["excitation"], "noise": c["noise"],
+            "srim_fastest": fast_k, "srim_fastest_ms": ms(fast_v),
+            "srim_fastest_err_pct": raw(fast_v),
+            "srim_full": full_k, "srim_full_ms": ms(methods[full_k]) if full_k else None}
+        # A: the fastest of ours that is at least as accurate as the fastest SRIM
+        fit = [(k, v) for k, v in ours_all if math.isfinite(err(v)) and err(v) <= err(fast_v)]
         if fit:
-            k, v = min(fit, key=lambda kv: kv[1]["time"]["median_ms"])
-            row.update({"ours": k, "ours_ms": v["time"]["median_ms"],
-                        "ours_err_pct": _num(err(v)),
-                        "speedup": best_v["time"]["median_ms"] / v["time"]["median_ms"],
-                        "speedup_vs_full": (ms[full_k]["time"]["median_ms"] /
-                                            v["time"]["median_ms"]) if full_k else None})
+            k, v = min(fit, key=lambda kv: ms(kv[1]))
+            row.update({"ours": k, "ours_ms": ms(v), "ours_err_pct": raw(v),
+                        "speedup_vs_fastest": ms(fast_v) / ms(v),
+                        "speedup_vs_full": ms(methods[full_k]) / ms(v) if full_k else None})
         else:
-            row.update({"ours": None, "speedup": None})
-        row["met"] = bool(row.get("speedup") is not None and row["speedup"] >= TARGET_SRIM_SPEEDUP)
+            # none of ours is as accurate: report the most accurate one beside it
+            k, v = min(ours_all, key=lambda kv: (err(kv[1]), ms(kv[1])))
+            row.update({"ours": None, "ours_best": k, "ours_ms": ms(v),
+                        "ours_err_pct": raw(v), "speedup_vs_fastest": None,
+                        "speedup_vs_full": None})
+        row["met_vs_fastest"] = bool(row["speedup_vs_fastest"] is not None
+                                     and row["speedup_vs_fastest"] >= TARGET_SRIM_SPEEDUP)
+        # B: the cheapest SRIM configuration as accurate as ours (ours: A's choice, else the
+        # most accurate payload_id method)
+        ours_k = row["ours"] or row["ours_best"]
+        ours_v = methods[ours_k]
+        as_good = [(k2, v2) for k2, v2 in srim if err(v2) <= err(ours_v)]
+        if as_good:
+            k2, v2 = min(as_good, key=lambda kv: ms(kv[1]))
+            ratio = ms(v2) / ms(ours_v)
+            row.update({"srim_as_accurate": k2, "srim_as_accurate_ms": ms(v2),
+                        "srim_as_accurate_err_pct": raw(v2),
+                        "speedup_vs_as_accurate": ratio,
+                        "met_vs_as_accurate": bool(ratio >= TARGET_SRIM_SPEEDUP
+                                                   and err(ours_v) <= err(v2))})
+        else:
+            best_k, best_v = min(srim, key=lambda kv: (err(kv[1]), ms(kv[1])))
+            row.update({"srim_as_accurate": None, "srim_as_accurate_ms": None,
+                        "srim_most_accurate": best_k,
+                        "srim_most_accurate_err_pct": raw(best_v),
+                        "speedup_vs_as_accurate": None, "met_vs_as_accurate": None})
+        row["met"] = row["met_vs_fastest"]
         rows.append(row)
-    return {"rule": f"per condition: the SRIM (A,C) configuration with the smallest payload "
-                    f"error (errors below {100 * EQUAL_ERROR_FLOOR:g} % count as equal, then the "
-                    f"fastest); the fastest payload_id method with a physical estimate and an "
-                    f"equal or smaller error (payload error = the worse of mass and inertia, "
-                    f"median over the seeds; no physical estimate = infinite); met when "
-                    f"t_SRIM / t_ours >= {TARGET_SRIM_SPEEDUP:g} in every condition",
+    return {"rule": f"per condition, against the fastest mdof SRIM (A,C) configuration: the "
+                    f"fastest payload_id method with a physical estimate and an equal or smaller "
+                    f"payload error (payload error = the worse of mass and inertia, median over "
+                    f"the seeds; errors below {100 * EQUAL_ERROR_FLOOR:g} % count as equal; no "
+                    f"physical estimate = infinite), ratio t_SRIM / t_ours; beside it, the "
+                    f"cheapest SRIM (A,C) configuration whose error is equal to or smaller than "
+                    f"that method's (or: none reaches it). Met (strict) when t_SRIM / t_ours >= "
+                    f"{TARGET_SRIM_SPEEDUP:g} against the fastest SRIM configuration, at equal or "
+                    f"better accuracy, in every condition",
             "rows": rows, "met": bool(rows) and all(r["met"] for r in rows)}
 
 
@@ -1232,13 +1288,24 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
         parts = []
         for r in sv["rows"]:
             cond = f"{r['excitation']}, noise {r['noise']:g}"
-            if r.get("speedup") is None:
-                parts.append(f"{cond}: no payload_id method as accurate as {r['srim']}")
+            if r.get("speedup_vs_fastest") is None:
+                a = (f"no payload_id method as accurate as {r['srim_fastest']} "
+                     f"({_err_text(r['srim_fastest_err_pct'])})")
             else:
-                parts.append(f"{cond}: {r['ours']} {r['speedup']:.2f}x vs {r['srim']}")
-        worst = min((r["speedup"] for r in sv["rows"] if r.get("speedup")), default=None)
+                a = (f"{r['ours']} {r['speedup_vs_fastest']:.2f}x vs {r['srim_fastest']} "
+                     f"({_f(r['ours_ms'])} vs {_f(r['srim_fastest_ms'])} ms; payload error "
+                     f"{_err_text(r['ours_err_pct'])} vs {_err_text(r['srim_fastest_err_pct'])})")
+            if r.get("srim_as_accurate"):
+                b = (f"vs the cheapest SRIM as accurate, {r['srim_as_accurate']}: "
+                     f"{r['speedup_vs_as_accurate']:.2f}x")
+            else:
+                b = _none_as_accurate(r)
+            parts.append(f"{cond}: {a}; {b}")
+        ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
+        worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "
-                         "accuracy", "; ".join(parts), sv["met"], worst))
+                         "accuracy (strict: against the fastest SRIM configuration, ours at least "
+                         "as accurate, every condition)", "; ".join(parts), sv["met"], worst))
     else:
         why = (alt.get("missing") or {}).get("mdof", "mdof section not run")
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM", f"not measured: "
@@ -1554,13 +1621,24 @@ def render_markdown(r: dict[str, Any]) -> str:
             L.append("")
             L.append(f"Rule: {sv['rule']}.")
             L.append("")
-            L += _table(["condition", "best SRIM (A,C)", "SRIM ms", "SRIM err %",
-                         "fastest payload_id as accurate", "ms", "err %", "speed-up",
-                         "speed-up vs SRIM (A,B,C,D)", "met"],
-                        [[f"{x['excitation']}, noise {x['noise']:g}", x["srim"], x["srim_ms"],
-                          x["srim_err_pct"], x.get("ours") or "none", x.get("ours_ms"),
-                          x.get("ours_err_pct"), x.get("speedup"), x.get("speedup_vs_full"),
-                          x["met"]] for x in sv["rows"]])
+            rows = []
+            for x in sv["rows"]:
+                if x.get("srim_as_accurate"):
+                    b_cfg, b_ms = x["srim_as_accurate"], x["srim_as_accurate_ms"]
+                    b_err = _err_text(x["srim_as_accurate_err_pct"])
+                    b_ratio = x["speedup_vs_as_accurate"]
+                else:
+                    b_cfg, b_ms, b_err, b_ratio = _none_as_accurate(x), None, None, None
+                rows.append([f"{x['excitation']}, noise {x['noise']:g}", x["srim_fastest"],
+                             x["srim_fastest_ms"], _err_text(x["srim_fastest_err_pct"]),
+                             x.get("ours") or f"none ({x.get('ours_best')} is the most accurate)",
+                             x.get("ours_ms"), _err_text(x.get("ours_err_pct")),
+                             x.get("speedup_vs_fastest"), x["met_vs_fastest"], b_cfg, b_ms, b_err,
+                             b_ratio, x.get("speedup_vs_full")])
+            L += _table(["condition", "fastest SRIM (A,C)", "ms", "payload error",
+                         "fastest payload_id as accurate", "ms", "payload error", "speed-up",
+                         "met (strict)", "cheapest SRIM (A,C) as accurate as it", "ms",
+                         "payload error", "speed-up", "speed-up vs SRIM h=20 (A,B,C,D)"], rows)
             L.append("")
         md = alt.get("mdof_defaults")
         if md:

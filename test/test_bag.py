@@ -215,6 +215,70 @@ def test_mcap_package_reads_the_same_bytes(suite_bag: tuple[Path, list]) -> None
     assert sorted(got, key=lambda x: (x[1], x[0])) == sorted(written, key=lambda x: (x[1], x[0]))
 
 
+def test_chunk_record_parser_equals_the_mcap_record_classes(suite_bag: tuple[Path, list]
+                                                            ) -> None:
+    """The struct-based chunk parser (one pass, index-only and channel-filtered modes) gives
+    the records the mcap package's ReadDataStream + record classes give, and the same verdict
+    on a broken record."""
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Message, Schema
+
+    from payload_id.bag import reader as rd
+
+    def reference(data: bytes) -> list:
+        stream, out = ReadDataStream(BytesIO(data)), []
+        while stream.count < len(data):
+            op, length = stream.read1(), stream.read8()
+            if op == 0x05:
+                out.append(Message.read(stream, length))
+            elif op == 0x03:
+                out.append(Schema.read(stream))
+            elif op == 0x04:
+                out.append(Channel.read(stream))
+            else:
+                stream.read(length)
+        return out
+
+    path, written = suite_bag
+    f = rd._McapFile(0, mcap_file(path))
+    try:
+        f.run_scan()
+        assert f.scan.complete and not f.scan.problems
+        n = 0
+        for ref in f.scan.chunks:
+            length, *_rest, data_at = rd._chunk_header(f.buf, ref.offset, f.size)
+            raw = bytes(f.buf[data_at:ref.offset + 9 + length])
+            recs, good, err = rd._parse_records(raw)
+            assert err is None and good == len(raw)
+            assert recs == reference(raw)
+            index, _, _ = rd._parse_records(raw, index_only=True)
+            assert [x if isinstance(x, (Schema, Channel)) else None for x in index] == \
+                [x if isinstance(x, (Schema, Channel)) else None for x in recs]
+            assert [x for x in index if type(x) is tuple] == \
+                [(m.channel_id, m.log_time) for m in recs if isinstance(m, Message)]
+            some = {1}
+            assert rd._parse_records(raw, channels=some)[0] == \
+                [r for r in recs if not isinstance(r, Message) or r.channel_id in some]
+            assert f.load(ref, some) == sorted(
+                (m for m in recs if isinstance(m, Message) and m.channel_id in some),
+                key=lambda m: m.log_time)
+            n += sum(isinstance(r, Message) for r in recs)
+            if len(raw) > 40:  # a cut record: the same error position as before
+                cut = rd._parse_records(raw[:-5])
+                assert cut[2] is not None and "runs past" in cut[2] and cut[1] < len(raw)
+        assert n == len(written)
+    finally:
+        f.close()
+    # messages() with a topic filter: exactly the filtered full read
+    with open_bag(path) as reader:
+        every = [(m.topic, m.log_time_ns, m.cdr) for m in reader.messages()]
+        some = [(m.topic, m.log_time_ns, m.cdr)
+                for m in reader.messages(["/joint_states", "/diagnostics"])]
+    assert some == [x for x in every if x[0] in ("/joint_states", "/diagnostics")]
+
+
 def test_metadata_yaml_version_8_humble_format(suite_bag: tuple[Path, list]) -> None:
     path, _ = suite_bag
     meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]

@@ -402,3 +402,24 @@ def test_fast_cdr_encoder_defers_invalid_samples_to_the_validated_path():
     ok = StateSample(1, ("a",), (1.0,))
     assert js.encode(ok) is not None and js.encode(StateSample(2, ("a",), (2.0,))) is not None
     assert [c.stamp_ns for c in calls] == [1, 1]  # one check per layout, not per message
+
+
+def test_fast_joint_state_decoder_accepts_the_final_padding_only():
+    """Up to 3 bytes after the last field (CDR padding to 4, as some writers store it) are
+    ignored, on the fast path and field by field; 4 or more are not this layout: None. The bag
+    replay uses this codec (one JointState decoder in the package)."""
+    from payload_id.bag.replay import decode_joint_state
+    from payload_id.ros.dds.cdr import JointStateCodec
+
+    enc = JointStateCodec()
+    sample = StateSample(1_000_000_123, ("eta_1", "eta_2"), (1.0, 2.0), (3.0, 4.0), (), "f")
+    data = enc.encode(sample)
+    for k in range(4):
+        padded = data + b"\0" * k
+        for codec in (JointStateCodec(), enc):  # field by field (fresh), then the fast path
+            assert codec.decode(padded) == sample, k
+            assert codec.decode(padded) == sample, k
+        assert decode_joint_state(padded) == sample
+    for codec in (JointStateCodec(), enc):
+        assert codec.decode(data + b"\0" * 4) is None
+        assert codec.decode(data[:-1]) is None

@@ -219,42 +219,55 @@ def _decompress(compression: str, data: bytes, size: int | None) -> bytes:
     return out
 
 
-def _parse_records(data: bytes, limit: int | None = None
-                   ) -> tuple[list[Schema | Channel | Message], int, str | None]:
-    """Parse the records inside a chunk; returns (records, bytes parsed, error or None)."""
+_RECORD_HEAD = struct.Struct("<BQ")     # opcode, record length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _parse_records(data: bytes, limit: int | None = None, *, index_only: bool = False,
+                   channels: set[int] | None = None
+                   ) -> tuple[list[Any], int, str | None]:
+    """Parse the records inside a chunk; returns (records, bytes parsed, error or None).
+
+    Message records are read with one precompiled struct (the MCAP message layout: channel id
+    u16, sequence u32, log time u64, publish time u64, data); schema and channel records (a few
+    per file) with the ``mcap`` package's record classes. ``index_only``: a message becomes the
+    tuple ``(channel_id, log_time)`` (the index pass needs no payload); ``channels``: messages
+    on other channel ids are framed and checked but not returned."""
     end = len(data) if limit is None else min(limit, len(data))
-    stream = ReadDataStream(BytesIO(data[:end]))
-    out: list[Schema | Channel | Message] = []
+    out: list[Any] = []
+    append = out.append
+    head = _RECORD_HEAD.unpack_from
+    msg_head = _MESSAGE_HEAD.unpack_from
     good = 0
     while good < end:
         if end - good < 9:
             return out, good, f"{end - good} stray bytes at the end"
-        try:
-            opcode = stream.read1()
-            length = stream.read8()
-            if good + 9 + length > end:
-                return out, good, (f"record (opcode 0x{opcode:02x}) of {length} bytes at "
-                                   f"{good} runs past the {end} bytes available")
-            before = stream.count
-            rec: Schema | Channel | Message | None
-            if opcode == _OP_MESSAGE:
-                if length < 22:
-                    return out, good, f"message record of {length} bytes (< 22) at {good}"
-                rec = Message.read(stream, length)
-            elif opcode == _OP_SCHEMA:
-                rec = Schema.read(stream)
-            elif opcode == _OP_CHANNEL:
-                rec = Channel.read(stream)
-            else:
-                stream.read(length)
-                rec = None
-            if stream.count - before != length:
+        opcode, length = head(data, good)
+        nxt = good + 9 + length
+        if nxt > end:
+            return out, good, (f"record (opcode 0x{opcode:02x}) of {length} bytes at "
+                               f"{good} runs past the {end} bytes available")
+        if opcode == _OP_MESSAGE:
+            if length < 22:
+                return out, good, f"message record of {length} bytes (< 22) at {good}"
+            channel_id, sequence, log_time, publish_time = msg_head(data, good + 9)
+            if channels is None or channel_id in channels:
+                if index_only:
+                    append((channel_id, log_time))
+                else:
+                    append(Message(channel_id=channel_id, log_time=log_time,
+                                   data=data[good + 31:nxt], publish_time=publish_time,
+                                   sequence=sequence))
+        elif opcode == _OP_SCHEMA or opcode == _OP_CHANNEL:
+            stream = ReadDataStream(BytesIO(data[good + 9:end]))
+            try:
+                rec = Schema.read(stream) if opcode == _OP_SCHEMA else Channel.read(stream)
+            except (EndOfFile, struct.error, UnicodeDecodeError, ValueError) as exc:
+                return out, good, f"unparseable record at {good}: {exc!r}"
+            if stream.count != length:
                 return out, good, f"record (opcode 0x{opcode:02x}) at {good} has broken fields"
-        except (EndOfFile, struct.error, UnicodeDecodeError, ValueError) as exc:
-            return out, good, f"unparseable record at {good}: {exc!r}"
-        if rec is not None:
-            out.append(rec)
-        good = stream.count
+            append(rec)
+        good = nxt
     return out, good, None
 
 
@@ -422,16 +435,21 @@ class _McapFile:
         elif opcode == _OP_STATISTICS and length >= 8:
             (s.stats_message_count,) = struct.unpack_from("<Q", body, 0)
 
-    def _register(self, recs: list[Schema | Channel | Message], ref: _ChunkRef) -> int:
+    def _register(self, recs: list[Any], ref: _ChunkRef) -> int:
+        """Schemas, channels and the (channel_id, log_time) of every message of one chunk."""
         s = self.scan
         times = []
+        counts = s.counts
         for rec in recs:
-            if isinstance(rec, Schema):
+            if type(rec) is tuple:
+                counts[rec[0]] += 1
+                times.append(rec[1])
+            elif isinstance(rec, Schema):
                 s.schemas[rec.id] = rec
             elif isinstance(rec, Channel):
                 s.channels[rec.id] = rec
-            else:
-                s.counts[rec.channel_id] += 1
+            else:  # a Message record
+                counts[rec.channel_id] += 1
                 times.append(rec.log_time)
         if times:
             ref.start_ns, ref.end_ns = min(times), max(times)
@@ -452,7 +470,7 @@ class _McapFile:
         if crc and zlib.crc32(raw) != crc:
             s.problems.append(f"{where} skipped: CRC mismatch (data corrupted)")
             return False, 0
-        recs, good, err = _parse_records(raw)
+        recs, good, err = _parse_records(raw, index_only=True)
         ref = _ChunkRef(self.index, pos, start, end)
         if err is None:
             self._register(recs, ref)
@@ -476,7 +494,7 @@ class _McapFile:
         except Exception as exc:
             s.problems.append(f"{self.path.name}: cut chunk at byte {pos} unreadable ({exc})")
             return
-        recs, good, _err = _parse_records(raw)
+        recs, good, _err = _parse_records(raw, index_only=True)
         ref = _ChunkRef(self.index, pos, start, end, partial=True, inner_limit=good)
         n = self._register(recs, ref)
         s.salvaged += n
@@ -521,18 +539,27 @@ class _McapFile:
         return p
 
     # -- message pass --------------------------------------------------------------------------
-    def load(self, ref: _ChunkRef) -> list[Message]:
+    def load(self, ref: _ChunkRef, channels: set[int] | None = None) -> list[Message]:
+        """The chunk's messages in log-time order (ties in chunk order); ``channels``: only
+        those on these channel ids."""
         length, start, end, usize, crc, comp, data_at = _chunk_header(
             self.buf, ref.offset, 2**63)
         stop = min(ref.offset + 9 + length, self.size)
         raw = _decompress(comp, bytes(self.buf[data_at:stop]), None if ref.partial else usize)
-        recs, _good, _err = _parse_records(raw, ref.inner_limit)
-        return sorted((r for r in recs if isinstance(r, Message)), key=lambda m: m.log_time)
+        recs, _good, _err = _parse_records(raw, ref.inner_limit, channels=channels)
+        return sorted((r for r in recs if isinstance(r, Message)), key=_log_time)
 
     def load_loose(self, offset: int) -> list[Message]:
         (length,) = struct.unpack_from("<Q", self.buf, offset + 1)
         recs, _good, _err = _parse_records(bytes(self.buf[offset:offset + 9 + length]))
         return [r for r in recs if isinstance(r, Message)]
+
+
+_QOS_CACHE: dict[str, tuple[Qos, ...]] = {}
+
+
+def _log_time(m: Message) -> int:
+    return m.log_time
 
 
 # -- the bag -----------------------------------------------------------------------------------
@@ -723,12 +750,23 @@ class BagReader:
         return topics
 
     def _parse_qos(self, text: Any, topic: str, where: str) -> tuple[Qos, ...]:
+        # bag version 8 stores the profiles as YAML text, the same for most topics: parse each
+        # distinct text once (Qos is an immutable named tuple)
+        if isinstance(text, str):
+            cached = _QOS_CACHE.get(text)
+            if cached is not None:
+                return cached
         try:
-            return tuple(parse_qos(text))
+            out = tuple(parse_qos(text))
         except Exception as exc:  # rosbags raises ReaderError, KeyError or TypeError
             self.report.problems.append(f"topic {topic}: unreadable offered_qos_profiles in "
                                         f"{where} ({exc!r})")
             return ()
+        if isinstance(text, str):
+            if len(_QOS_CACHE) > 256:
+                _QOS_CACHE.clear()
+            _QOS_CACHE[text] = out
+        return out
 
     def _build_typestore(self) -> None:
         """Types from the bag's own ros2msg schemas, completed by the default typestore."""
@@ -810,9 +848,12 @@ class BagReader:
         decoder = self._decode
 
         units: list[tuple[int, int, int, _ChunkRef | None]] = []
+        ids: dict[int, set[int] | None] = {}  # per file: the channel ids to parse
         for f in self._files:
             if not any(wanted is None or ch.topic in wanted for ch in f.scan.channels.values()):
                 continue
+            ids[f.index] = None if wanted is None else {
+                cid for cid, ch in f.scan.channels.items() if ch.topic in wanted}
             for ref in f.scan.chunks:
                 if ref.end_ns >= lo and ref.start_ns < hi:
                     units.append((ref.start_ns, f.index, ref.offset, ref))
@@ -822,17 +863,19 @@ class BagReader:
         units.sort(key=lambda u: (u[0], u[1], u[2]))
         heap: list[tuple[int, int, int, int, BagMessage]] = []
         i = 0
-        while i < len(units) or heap:
-            while i < len(units) and (not heap or units[i][0] <= heap[0][0]):
+        n_units = len(units)
+        while i < n_units or heap:
+            while i < n_units and (not heap or units[i][0] <= heap[0][0]):
                 _, fidx, off, ref = units[i]
                 i += 1
                 f = self._files[fidx]
                 try:
-                    msgs = f.load_loose(off) if ref is None else f.load(ref)
+                    msgs = f.load_loose(off) if ref is None else f.load(ref, ids[fidx])
                 except Exception as exc:
                     warnings.warn(BagWarning(f"{f.path.name}: data at byte {off} became "
                                              f"unreadable while iterating ({exc})"), stacklevel=2)
                     continue
+                batch = []
                 for k, m in enumerate(msgs):
                     ch = f.scan.channels.get(m.channel_id)
                     if ch is None or (wanted is not None and ch.topic not in wanted):
@@ -846,7 +889,16 @@ class BagReader:
                         data = zstandard.ZstdDecompressor().decompress(data)
                     bm = BagMessage(ch.topic, topic_type.get(ch.topic, ""), m.log_time, data,
                                     decoder)
-                    heapq.heappush(heap, (m.log_time, fidx, off, k, bm))
+                    batch.append((m.log_time, fidx, off, k, bm))
+                # batch is in (log time, file, offset, k) order; when nothing is pending and
+                # the next unit starts after its last message, the heap would hand it out as
+                # it is: yield it directly (the common case, chunks in time order)
+                if not heap and batch and (i >= n_units or units[i][0] > batch[-1][0]):
+                    for item in batch:
+                        yield item[4]
+                    continue
+                for item in batch:
+                    heapq.heappush(heap, item)
             if heap:
                 yield heapq.heappop(heap)[4]
 

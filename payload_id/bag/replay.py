@@ -32,9 +32,10 @@ converted (e.g. 3 positions for 2 names) -> skipped and counted in :attr:`Replay
 a message with channels that do not match the configured sensors -> rejected and counted by the
 node (``counters["rejected"]``), as live.
 
-JointState messages in little-endian plain CDR (what ROS 2 sends) are decoded by a small
-struct-based decoder, verified against rosbags' deserializer + :func:`payload_id.ros.convert.
-to_sample` in test/test_record_replay.py; anything else (big endian, odd padding, invalid
+JointState messages in little-endian plain CDR (what ROS 2 sends) are decoded by the DDS
+runtime's codec (:class:`payload_id.ros.dds.cdr.JointStateCodec`), verified against rosbags'
+deserializer + :func:`payload_id.ros.convert.to_sample` in test/test_record_replay.py and
+test/test_convert.py; anything else (big endian, odd padding, invalid
 UTF-8, inconsistent lengths) goes through rosbags and the conversion layer, which give the
 error message.
 """
@@ -43,7 +44,6 @@ from __future__ import annotations
 import gc
 import json
 import math
-import struct
 import sys
 import time
 import warnings
@@ -67,6 +67,7 @@ from payload_id.nodes.samples import (
     LabelledMatrix,
     StateSample,
 )
+from payload_id.ros.dds.cdr import JointStateCodec
 
 __all__ = [
     "DEFAULT_PARAMS_FILE",
@@ -100,6 +101,7 @@ class ReplayWindow:
     stamp_ns: int
     estimate: Any = field(repr=False)
     latency_ms: float = math.nan
+    publish_warn: bool = True
 
     @property
     def stamp(self) -> float:
@@ -142,8 +144,9 @@ class ReplayWindow:
 
     @property
     def published(self) -> bool:
-        """True if the node published an estimate for it (status not ERROR)."""
-        return self.status != "ERROR"
+        """True if the node published an estimate for it (status OK, or WARN with the
+        identifier's ``publish_warn``)."""
+        return self.status == "OK" or (self.status == "WARN" and self.publish_warn)
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"stamp_ns": self.stamp_ns, "stamp": self.stamp}
@@ -244,7 +247,7 @@ class ReplayResult:
 
     @property
     def estimates(self) -> list[ReplayWindow]:
-        """The windows the node published an estimate for (status not ERROR)."""
+        """The windows the node published an estimate for (:attr:`ReplayWindow.published`)."""
         return [w for w in self.windows if w.published]
 
     @property
@@ -334,14 +337,8 @@ def _clean(obj: Any) -> Any:
 
 
 # -- fast JointState decoding --------------------------------------------------------------------
-_HEAD = struct.Struct("<iII")
-_TIME = struct.Struct("<iI")
-_U32 = struct.Struct("<I")
-_DOUBLES: dict[int, struct.Struct] = {}
-#: size -> layout of the last message of that size: messages of one topic share the frame_id,
-#: the names and the array lengths, so only the stamp and the doubles need reading.
-_LAYOUTS: dict[int, tuple[Any, ...]] = {}
-_MAX_LAYOUTS = 64
+#: The one JointState CDR codec of the package (the DDS runtime's, :mod:`payload_id.ros.dds.cdr`).
+_DECODER = JointStateCodec()
 
 
 def decode_joint_state(cdr: bytes) -> StateSample | None:
@@ -349,87 +346,10 @@ def decode_joint_state(cdr: bytes) -> StateSample | None:
     ``None`` if the bytes are anything else or inconsistent (then use rosbags and
     :func:`payload_id.ros.convert.to_sample`, which say what is wrong).
 
-    A message with the layout of the previous message of its size (same frame_id, names and
-    array lengths: byte-identical from offset 12 to the first array) is read with one
-    precompiled struct; any other is parsed field by field and its layout remembered."""
-    buf = cdr
-    size = len(buf)
-    if size < 24 or buf[0] != 0 or buf[1] != 1:
-        return None
-    layout = _LAYOUTS.get(size)
-    if layout is not None:
-        prefix, start, body, (i0, i1, i2), expect, names, frame, (s0, s1, s2) = layout
-        if buf[12:start] == prefix:
-            sec, nsec = _TIME.unpack_from(buf, 4)
-            v = body.unpack_from(buf, start)
-            if (v[i0], v[i1], v[i2]) == expect and sec >= 0 and nsec < 1_000_000_000:
-                return StateSample(sec * 1_000_000_000 + nsec, names, v[s0[0]:s0[1]],
-                                   v[s1[0]:s1[1]], v[s2[0]:s2[1]], frame)
-    return _decode_joint_state_fields(buf, size)
-
-
-def _decode_joint_state_fields(buf: bytes, size: int) -> StateSample | None:
-    try:
-        sec, nsec, n = _HEAD.unpack_from(buf, 4)
-        if sec < 0 or nsec >= 1_000_000_000:
-            return None
-        p = 16 + n
-        if n == 0 or p > size or buf[p - 1] != 0:
-            return None
-        frame = buf[16:p - 1].decode()
-        p += -(p - 4) & 3
-        (count,) = _U32.unpack_from(buf, p)
-        p += 4
-        if count > size:
-            return None
-        names = []
-        for _ in range(count):
-            (n,) = _U32.unpack_from(buf, p)
-            q = p + 4 + n
-            if n == 0 or q > size or buf[q - 1] != 0:
-                return None
-            names.append(buf[p + 4:q - 1].decode())
-            p = q + (-(q - 4) & 3)
-        start = p
-        fmt, counts, spans, arrays = "<", [], [], []
-        for _ in range(3):
-            pad = -(p - 4) & 3
-            fmt += f"{pad}x" if pad else ""
-            p += pad
-            (k,) = _U32.unpack_from(buf, p)
-            p += 4
-            fmt += "I"
-            index = len(counts) + sum(j - i for i, j in spans)
-            counts.append(index)
-            if k == 0:
-                arrays.append(())
-                spans.append((index + 1, index + 1))
-                continue
-            if k != count:
-                return None
-            pad = -(p - 4) & 7
-            fmt += (f"{pad}x" if pad else "") + f"{k}d"
-            p += pad
-            dbl = _DOUBLES.get(k)
-            if dbl is None:
-                dbl = _DOUBLES.setdefault(k, struct.Struct(f"<{k}d"))
-            if p + dbl.size > size:
-                return None
-            arrays.append(dbl.unpack_from(buf, p))
-            spans.append((index + 1, index + 1 + k))
-            p += dbl.size
-    except (struct.error, UnicodeDecodeError):
-        return None
-    if p > size:
-        return None
-    tnames = tuple(names)
-    if size - p <= 3:  # remember the layout (allowing the final CDR padding of 0-3 bytes)
-        if len(_LAYOUTS) >= _MAX_LAYOUTS:
-            _LAYOUTS.clear()
-        _LAYOUTS[size] = (bytes(buf[12:start]), start, struct.Struct(fmt), tuple(counts),
-                          tuple(len(a) for a in arrays), tnames, frame, tuple(spans))
-    return StateSample(sec * 1_000_000_000 + nsec, tnames, arrays[0], arrays[1], arrays[2],
-                       frame)
+    :meth:`payload_id.ros.dds.cdr.JointStateCodec.decode`: a message with a known layout (same
+    frame_id, names and array lengths) is read with one precompiled struct; any other is parsed
+    field by field and its layout remembered. Up to 3 bytes of final padding are accepted."""
+    return _DECODER.decode(cdr)
 
 
 def _slow_sample(msg: BagMessage) -> Any:
@@ -596,10 +516,12 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
         result.late += late
         result.messages += len(items)
 
+    # one codec per topic: each sees one layout, so every message takes the fast path
+    decoders = (JointStateCodec().decode, JointStateCodec().decode)
     for msg in messages:
         slot = slots.get(msg.topic)
         if slot is not None:
-            sample = decode_joint_state(msg.cdr)
+            sample = decoders[slot](msg.cdr)
             if sample is None:
                 try:
                     sample = _slow_sample(msg)
@@ -682,7 +604,7 @@ def _collect(node: Any, pubs: list[Any], new_windows: int, windows: list[ReplayW
         lat = float(latency)
     except ValueError:
         lat = math.nan
-    windows.append(ReplayWindow(int(stamp), node.last_estimate, lat))
+    windows.append(ReplayWindow(int(stamp), node.last_estimate, lat, node.publish_warn))
 
 
 def _notes(result: ReplayResult, node: Any) -> None:

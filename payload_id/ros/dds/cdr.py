@@ -152,9 +152,12 @@ class JointStateCodec:
     # -- decoding ----------------------------------------------------------------------------
 
     def decode(self, data: bytes) -> StateSample | None:
-        """The sample of trusted-layout bytes, or None (caller: validated slow path)."""
+        """The sample of trusted-layout bytes, or None (caller: validated slow path).
+
+        Up to 3 bytes after the last field (the final CDR padding to 4, as some writers
+        send and store it) are accepted and ignored."""
         lay = self._dec
-        if lay is None or len(data) != lay.size \
+        if lay is None or not 0 <= len(data) - lay.size <= 3 \
                 or data[12:12 + len(lay.segments[0])] != lay.segments[0]:
             lay = self._lookup(data)
             if lay is None:
@@ -178,8 +181,9 @@ class JointStateCodec:
                            v[i2 + 1:], frame_id)
 
     def _lookup(self, data: bytes) -> _Layout | None:
+        n = len(data)
         for prefix, lay in self._dec_by_prefix.items():
-            if len(data) == lay.size and data[12:12 + len(prefix)] == prefix:
+            if 0 <= n - lay.size <= 3 and data[12:12 + len(prefix)] == prefix:
                 return lay
         return None
 
@@ -213,13 +217,14 @@ class JointStateCodec:
                     return None
                 arrays.append(struct.unpack_from(f"<{n}d", buf, off))
                 off += 8 * n
-            if _pad4(off) != end:
+            if not 0 <= end - off <= 3:  # at most the final padding after the last field
                 return None
         except (struct.error, ValueError, UnicodeDecodeError):
             return None
         names_t = tuple(names)
         lay = self._build(frame_id, names_t, tuple(len(a) for a in arrays))  # type: ignore[arg-type]
-        if lay.size == len(data) and data[12:12 + len(lay.segments[0])] == lay.segments[0]:
+        if 0 <= len(data) - lay.size <= 3 \
+                and data[12:12 + len(lay.segments[0])] == lay.segments[0]:
             if len(self._dec_by_prefix) >= _MAX_LAYOUTS:
                 self._dec_by_prefix.pop(next(iter(self._dec_by_prefix)))
             self._dec_by_prefix[lay.segments[0]] = lay
