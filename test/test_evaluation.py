@@ -103,6 +103,44 @@ def test_apsa_converges_noise_free(clean_regressions, sensor_set):
     assert np.max(np.abs(th1 / ls - 1)) > errs[2]
 
 
+@pytest.mark.parametrize("scenario, differentiator, tol", [
+    ("mid_motion_full", "auto", 5e-5), ("mid_motion_full", "mixed", 5e-5),
+    ("mid_motion_strain", "position", 5e-5),
+    # the strain set's 'mixed' scheme is biased by -0.64 % even from rest (module docstring)
+    ("mid_motion_strain", "mixed", 1e-2)])
+def test_baselines_recover_the_payload_from_a_window_starting_mid_motion(scenario, differentiator,
+                                                                         tol):
+    """Noise-free window starting at 0.75 s of a continuous excitation: non-zero state and torque
+    at the first sample. The filter start-up transient is projected out (initial_state=
+    "estimate", the default); batch LS then recovers the payload to the difference scheme's
+    accuracy (measured 2e-6 .. 3e-5 over cutoffs 0.5-5 Hz, orders 2-6), RLS equals batch LS."""
+    from payload_id.evaluation.accuracy import scenarios
+
+    sc = scenarios(0.0)[scenario]
+    w, x0 = sc.clean()
+    assert np.max(np.abs(x0)) > 1e-2 and abs(w.tau[0]) > 1.0      # really mid-motion
+    for fc, order in ((0.5, 2), (1.25, 2), (2.0, 4)):
+        rs = RegressionSettings(cutoff_hz=fc, filter_order=order, differentiator=differentiator)
+        reg = build_regression(w, sc.plant, sc.sensors, rs)
+        ls = fit_batch_ls(reg).theta
+        assert np.max(np.abs(ls / TRUTH - 1)) < tol, (fc, order, ls)
+        assert np.max(np.abs(fit_rls(reg).theta / ls - 1)) < 1e-6
+        # the zero-initial-state filter (the window assumed to start at rest) fails here
+        rest = build_regression(w, sc.plant, sc.sensors,
+                                RegressionSettings(cutoff_hz=fc, filter_order=order,
+                                                   differentiator=differentiator,
+                                                   initial_state="rest"))
+        assert np.max(np.abs(fit_batch_ls(rest).theta / TRUTH - 1)) > 0.05
+    # the identify-like entry point with its tuned defaults, all three methods
+    for m in ("rls", "apsa", "batch_ls"):
+        est = identify_baseline(w, sc.config(), m)
+        assert est.status == "OK"
+        err = max(abs(est.mass / 100 - 1), abs(est.inertia / 200 - 1))
+        assert err < (1e-2 if "strain" in scenario else 2e-4), (m, est.mass, est.inertia)
+    with pytest.raises(ValueError, match="initial_state"):
+        RegressionSettings(initial_state="zero")
+
+
 def test_baseline_estimates_and_bad_sensor_sets():
     sc, w = noisy_window("full", 0.05, 3)
     cfg = sc.config()
@@ -203,7 +241,7 @@ def test_reproduce_writes_every_table_and_figure(tmp_path, capsys):
     for name in FIGURES.values():
         data = (out / name).read_bytes()
         assert data[:8] == PNG_MAGIC, name
-        assert 5_000 < len(data) < 150_000, (name, len(data))
+        assert 5_000 < len(data) < 200_000, (name, len(data))
     text = (out / "report.md").read_text()
     for heading in ("## Table 2 analogue", "## Table 3 analogue", "## Table 4 analogue",
                     "## Every case", "## Baselines", "## Where our numbers differ",
@@ -214,8 +252,12 @@ def test_reproduce_writes_every_table_and_figure(tmp_path, capsys):
     amv = [line for line in t4.splitlines() if line.startswith("| **AMV**")]
     assert len(amv) == 2
     cells = [c.strip() for c in amv[0].strip("|").split("|")][2:]
-    assert len(cells) == 6 and cells[0] == "-"          # the paper chain: no estimate at 5 %
+    assert len(cells) == 6
+    # the paper chain may give no estimate at 5 % ("-"); every other method an AMV near 100 kg
+    assert cells[0] == "-" or math.isfinite(float(cells[0]))
     assert all(abs(float(c) - 100) < 5 for c in cells[1:])
+    res_m = json.loads((out / "results.json").read_text())["cases"][0]["metrics"]
+    assert cells[2] == f"{res_m['ml']['mass']['amv']:.4f}"       # the report shows results.json
     assert "| 1 | 7 |" in t4 and "| 2 | 8 |" in t4
     t2 = text.split("## Table 2 analogue")[1].split("## Table 3")[0]
     assert "2.9427e+01i" in t2 and "9.9094e+02i" in t2

@@ -85,7 +85,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     command = f"payload-id reproduce --runs {args.runs} --out {args.out}"
     if args.seed:
         command += f" --seed {args.seed}"
-    if args.workers != 1:
+    if args.workers != 2:
         command += f" --workers {args.workers}"
     for flag, vals in (("--noise", args.noise), ("--sensor-set", args.sensor_set),
                        ("--method", args.method)):
@@ -145,8 +145,9 @@ def register(subparsers) -> None:
     r.add_argument("--sensor-set", action="append", help="full and/or strain (default both)")
     r.add_argument("--method", action="append",
                    help="methods (comma list; default paper,modal,ml,rls,apsa,batch_ls)")
-    r.add_argument("--workers", type=int, default=1, choices=(1, 2),
-                   help="worker processes (default 1; at most 2)")
+    r.add_argument("--workers", type=int, default=2, choices=(1, 2),
+                   help="worker processes for the Monte Carlo runs (default 2: both cores of the "
+                        "machine; the results do not depend on it)")
     r.add_argument("--progress", choices=("auto", "on", "off"), default="auto",
                    help="progress bar on stderr (auto: only on a terminal)")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures (no matplotlib)")

@@ -55,26 +55,31 @@ def input_torque(t: np.ndarray, tau: np.ndarray, path) -> Path:
 
 
 def responses(t: np.ndarray, clean: np.ndarray, noisy: np.ndarray, labels: Sequence[str],
-              units: Sequence[str], title: str, path, noise: float = 0.05) -> Path:
-    """Figures 4 / 5: outputs (one panel per channel), noise-free and one noisy run."""
+              units: Sequence[str], title: str, path, noise: float = 0.05,
+              zoom: tuple[float, float] = (0.90, 0.95)) -> Path:
+    """Figures 4 / 5: outputs, noise-free and one noisy run; one row per channel, the whole
+    record on the left and a ``zoom`` [s] on the right (at full scale the 990 rad/s mode's
+    ripple in the velocities is a dense band that hides the noise)."""
     plt = _plt()
     n = len(labels)
-    cols = 2 if n > 1 else 1
-    rows = int(math.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(7, 1.9 * rows + 0.4), squeeze=False)
-    for k in range(rows * cols):
-        ax = axes[k // cols][k % cols]
-        if k >= n:
-            ax.axis("off")
-            continue
-        ax.plot(t, noisy[k], color="tab:blue", alpha=0.45, lw=0.6,
-                label=f"measured ({100 * noise:g} % noise)")
-        ax.plot(t, clean[k], color="k", lw=0.5, label="noise-free")
-        ax.set_xlabel("time t [s]")
-        ax.set_ylabel(f"{labels[k]} [{units[k]}]")
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+    fig, axes = plt.subplots(n, 2, figsize=(7.5, 1.65 * n + 0.5), squeeze=False,
+                             gridspec_kw={"width_ratios": (2.2, 1)})
+    sel = (t >= zoom[0]) & (t <= zoom[1])
+    for k in range(n):
+        for j, ax in enumerate(axes[k]):
+            m = slice(None) if j == 0 else sel
+            ax.plot(t[m], noisy[k][m], color="tab:blue", alpha=0.5 if j == 0 else 0.8,
+                    lw=0.6 if j == 0 else 0.9, label=f"measured ({100 * noise:g} % noise)")
+            ax.plot(t[m], clean[k][m], color="k", lw=0.5 if j == 0 else 1.1, label="noise-free")
+            ax.set_ylabel(f"{labels[k]} [{units[k]}]")
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+            if k == n - 1:
+                ax.set_xlabel("time t [s]")
         if k == 0:
-            ax.legend(loc="best")
+            axes[k][0].set_title("whole record")
+            axes[k][1].set_title(f"zoom {zoom[0]:g}-{zoom[1]:g} s")
+            axes[k][0].legend(loc="best")
+        axes[k][0].axvspan(zoom[0], zoom[1], color="tab:orange", alpha=0.25, lw=0)
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
 
@@ -95,7 +100,9 @@ def okid_prediction_error(t: np.ndarray, errors: np.ndarray, labels: Sequence[st
     axes[0].set_xlabel("time t [s]")
     axes[0].set_ylabel("prediction error / output RMS [-]")
     axes[0].set_title(f"(a) OKID one-step prediction error, {100 * noise:g} % noise")
-    axes[0].legend(loc="upper right")
+    emax = max(float(np.max(np.abs(errors[k] / scale[k]))) for k in range(errors.shape[0]))
+    axes[0].set_ylim(-1.1 * emax, 1.45 * emax)       # room for the legend above the data
+    axes[0].legend(loc="upper right", ncol=3, framealpha=0.9)
     axes[1].set_xlabel("time t [s]")
     axes[1].set_ylabel("running variance [-]")
     axes[1].set_title("(b) running variance of the error")
@@ -163,7 +170,7 @@ def ae_scatter(errors: Mapping[str, np.ndarray], labels: Mapping[str, str], path
     largest |AE| of each method (normalised by the truth, in %, so both axes compare).
     (b) zooms on the methods in ``zoom``."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(7.5, 3.6))
+    fig, axes = plt.subplots(1, 2, figsize=(7.5, 4.4))
     for ax, keys, title in ((axes[0], list(errors), "(a) all methods"),
                             (axes[1], [k for k in errors if k in zoom], "(b) zoom: " + ", ".join(
                                 labels.get(k, k) for k in zoom))):
@@ -172,6 +179,8 @@ def ae_scatter(errors: Mapping[str, np.ndarray], labels: Mapping[str, str], path
             e = np.asarray(errors[m], float)
             e = e[np.all(np.isfinite(e), axis=1)]
             if e.size == 0:
+                ax.scatter([], [], s=12, marker=MARKERS.get(m, "o"), color=COLORS.get(m),
+                           label=f"{labels.get(m, m)}: no estimate")
                 continue
             ax.scatter(e[:, 0], e[:, 1], s=12, marker=MARKERS.get(m, "o"), color=COLORS.get(m),
                        label=f"{labels.get(m, m)} (n = {len(e)})")
@@ -187,7 +196,8 @@ def ae_scatter(errors: Mapping[str, np.ndarray], labels: Mapping[str, str], path
         ax.set_xlabel(r"AE of $m_e$ / 100 kg [%]")
         ax.set_ylabel(r"AE of $J_e$ / 200 kg m$^2$ [%]")
         ax.set_title(title)
-        ax.legend(loc="upper left", fontsize=6)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=2, fontsize=6.5,
+                  frameon=False)
     fig.suptitle("Fig. 9 analogue: absolute errors per run (circles: largest error of each "
                  "method)", fontsize=9)
     return _save(fig, path)

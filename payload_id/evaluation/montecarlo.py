@@ -25,9 +25,11 @@
   (``progress=True``); ``progress=False`` silences it.
 * Metrics per (case, method): AMV, MAD, SD (1/N), RSD, bias, SD / CRLB
   (:mod:`payload_id.evaluation.metrics`). The CRLB of each case comes from
-  :meth:`payload_id.evaluation.accuracy.Scenario.bound`: the x0-nuisance bound for the methods
-  that estimate the window's initial state (paper, modal, ml), the known-x0 (at rest) bound for
-  the baselines, whose causal filter assumes the window starts at rest.
+  :meth:`payload_id.evaluation.accuracy.Scenario.bound`: the x0-nuisance bound for every
+  method that estimates or removes the window's initial state (paper, modal, ml, and the
+  baselines with their default ``initial_state="estimate"``); the known-x0 (at rest) bound for a
+  baseline run with ``initial_state="rest"`` (its causal filter then assumes the window starts
+  at rest) -- :func:`bound_kind`, recorded per case in ``bounds``.
 * JSON: :meth:`MonteCarloResult.save` / :func:`load_results`.
 """
 from __future__ import annotations
@@ -51,9 +53,10 @@ SCHEMA = "payload_id.montecarlo/1"
 ALL_METHODS = ("paper", "modal", "ml", "rls", "apsa", "batch_ls")
 BASELINES = ("rls", "apsa", "batch_ls")
 SENSOR_SETS = {"full": "paper_full", "strain": "paper_strain"}
-#: the CRLB each method's SD is compared with (see the module docstring)
+#: the CRLB each method's SD is compared with (see the module docstring; a baseline run with
+#: ``initial_state="rest"`` is compared with the "known" bound instead, :func:`bound_kind`)
 BOUND_FOR_METHOD = {"paper": "nuisance", "modal": "nuisance", "ml": "nuisance",
-                    "rls": "known", "apsa": "known", "batch_ls": "known"}
+                    "rls": "nuisance", "apsa": "nuisance", "batch_ls": "nuisance"}
 METHOD_LABELS = {"paper": "paper chain (proposed)", "modal": "modal stage", "ml": "ML (refined)",
                  "rls": "RLS", "apsa": "APSA", "batch_ls": "batch LS"}
 
@@ -124,6 +127,15 @@ def resolved_baseline_settings(config: MonteCarloConfig) -> dict[str, dict[str, 
                 per[m] = json.loads(json.dumps(d))
         out[s] = {m: per[m] for m in BASELINES if m in config.methods}
     return out
+
+
+def bound_kind(method: str, baseline_settings: Mapping[str, Any] | None = None) -> str:
+    """"nuisance" (the method estimates or removes the window's initial state) or "known" (a
+    baseline whose regression assumes the window starts at rest, ``initial_state="rest"``)."""
+    if method in BASELINES and baseline_settings is not None:
+        if baseline_settings.get("regression", {}).get("initial_state", "estimate") == "rest":
+            return "known"
+    return BOUND_FOR_METHOD.get(method, "nuisance")
 
 
 # --------------------------------------------------------------------------------------------
@@ -260,6 +272,7 @@ class CaseResult:
     seeds: list[int]
     runs: dict[str, list[dict[str, Any]]]       # method -> records in run order
     crlb: dict[str, list[float] | None] = field(default_factory=dict)  # kind -> [sd_m, sd_J]
+    bounds: dict[str, str] = field(default_factory=dict)   # method -> CRLB kind its SD is against
 
     def estimates(self, method: str) -> np.ndarray:
         """(runs, 2) estimates, NaN where the run gave none."""
@@ -274,7 +287,7 @@ class CaseResult:
         return out
 
     def metrics(self, method: str):
-        bound = self.crlb.get(BOUND_FOR_METHOD.get(method, "nuisance"))
+        bound = self.crlb.get(self.bounds.get(method) or BOUND_FOR_METHOD.get(method, "nuisance"))
         return paper_metrics(self.estimates(method), self.truth, bound)
 
     def seconds(self, method: str) -> np.ndarray:
@@ -287,6 +300,8 @@ class CaseResult:
                                           if k not in ("seconds", "cpu_seconds")} for r in recs]
         d = {"sensor_set": self.sensor_set, "noise": self.noise, "truth": list(self.truth),
              "seeds": list(self.seeds), "crlb": self.crlb,
+             "bounds": {m: self.bounds.get(m) or BOUND_FOR_METHOD.get(m, "nuisance")
+                        for m in self.runs},
              "metrics": {m: metrics_to_dict(self.metrics(m)) for m in self.runs},
              "status": {m: self.status_counts(m) for m in self.runs},
              "runs": runs}
@@ -339,7 +354,7 @@ def load_results(path) -> MonteCarloResult:
                            sensor_sets=tuple(c["sensor_sets"]), methods=tuple(c["methods"]),
                            workers=c.get("workers", 1), baseline_settings=c.get("baseline_settings"))
     cases = [CaseResult(x["sensor_set"], x["noise"], tuple(x["truth"]), x["seeds"], x["runs"],
-                        x.get("crlb", {})) for x in d["cases"]]
+                        x.get("crlb", {}), x.get("bounds", {})) for x in d["cases"]]
     return MonteCarloResult(cfg, cases, d.get("seconds", math.nan), d.get("environment", {}))
 
 
@@ -389,8 +404,9 @@ def run_monte_carlo(config: MonteCarloConfig | None = None, progress: bool | Non
     for ci, (s, lv) in enumerate(cases):
         sc = case_scenario(s, lv)
         runs = {m: [results[ci][ri][m] for ri in range(config.runs)] for m in config.methods}
+        bounds = {m: bound_kind(m, bset[s].get(m)) for m in config.methods}
         out.append(CaseResult(s, lv, (float(sc.truth[0]), float(sc.truth[1])), config.seeds,
-                              runs, crlbs[ci]))
+                              runs, crlbs[ci], bounds))
     env = {"python": platform.python_version(), "numpy": np.__version__,
            "machine": platform.machine(), "cpu_count": os.cpu_count(), "workers": config.workers}
     return MonteCarloResult(config, out, time.perf_counter() - t0, env)

@@ -1,7 +1,7 @@
 """``payload-id reproduce``: the paper's whole evaluation (Section 4, Tables 2-4, Figures 3-11)
 in one call, with our methods beside the paper's.
 
-``reproduce(out="reproduce", runs=10)`` runs the Monte Carlo study
+``reproduce(out="reproduce", runs=100, workers=2)`` runs the Monte Carlo study
 (:mod:`payload_id.evaluation.montecarlo`), writes ``results.json``, PNG figures analogous to the
 paper's Figures 3-11 (:mod:`payload_id.evaluation.figures`) and ``report.md`` with the Table 2,
 3 and 4 analogues, the statistics of every case, the baselines' tuning, a section on where our
@@ -184,10 +184,10 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 # --------------------------------------------------------------------------------------------
 # the report
 # --------------------------------------------------------------------------------------------
-def reproduce(out: str | Path = "reproduce", runs: int = 10, seed: int = 0,
+def reproduce(out: str | Path = "reproduce", runs: int = 100, seed: int = 0,
               noise_levels: Sequence[float] = DEFAULT_NOISE_LEVELS,
               sensor_sets: Sequence[str] = DEFAULT_SENSOR_SETS,
-              methods: Sequence[str] = ALL_METHODS, workers: int = 1,
+              methods: Sequence[str] = ALL_METHODS, workers: int = 2,
               progress: bool | None = None, figures: bool = True,
               baseline_settings: dict | None = None, command: str | None = None) -> ReproduceResult:
     """Run the study and write ``out``/report.md, results.json and the figures."""
@@ -244,6 +244,16 @@ def _details(cfg: MonteCarloConfig) -> dict[str, Any]:
         scs, w = noisy_window(s, 0.0, cfg.seed)
         c = scs.config()
         d["noise_free"][s] = {m: run_one_method(m, w, c, _bsettings(cfg, s, m)) for m in cfg.methods}
+    # noise-free windows that start mid-motion (accuracy.scenarios: 0.75 s into a continuous sine)
+    from payload_id.evaluation.accuracy import scenarios
+
+    d["mid_motion"] = {}
+    for s in cfg.sensor_sets:
+        scm = scenarios(0.0)[f"mid_motion_{s}"]
+        w, x0 = scm.clean()
+        c = scm.config()
+        d["mid_motion"][s] = {m: run_one_method(m, w, c, _bsettings(cfg, s, m))
+                              for m in cfg.methods if m in BASELINES + ("ml",)}
     # models for the validation figure
     d["validation"] = {
         "paper chain, noise-free data": simulate_realization(
@@ -500,10 +510,12 @@ def _table3(mc: MonteCarloResult, d) -> list[str]:
             None if f[0] is None else state_mode_shape(
                 np.array([complex(*v) for v in f[0]["psi"]]), complex(f[0]["re"], f[0]["im"]))
             for f in found]
+    found_counts = []
     for c in mc.cases:
         if c.sensor_set != "full" or "paper" not in c.runs:
             continue
         found = _match_modes(c.runs["paper"], targets)
+        found_counts.append((c, [sum(x is not None for x in f) for f in found]))
         shapes = []
         for f in found:
             got = [state_mode_shape(np.array([complex(*v) for v in x["psi"]]),
@@ -540,8 +552,10 @@ def _table3(mc: MonteCarloResult, d) -> list[str]:
           "another sign pattern: theta and eta_1 have the same sign in the paper, opposite signs "
           "in our model, and its eta_2 entry flips between its two columns -- a sign convention "
           "or a typo we cannot resolve from the text, hence MAC 0.27 with signs and 1.0000 on "
-          "absolute values. With 5 % noise our run of the paper's chain realizes no oscillating "
-          "mode near either frequency (Table 2), so that column is empty; at 1 % it loses mode 3.",
+          "absolute values. Runs of the paper's chain with a mode within 20 % of each original "
+          "frequency (modes 2, 3; Table 2): " + "; ".join(
+              f"{c.noise:g} noise {', '.join(str(n) for n in counts)} of {len(c.seeds)}"
+              for c, counts in found_counts) + " (columns with none are empty).",
           ""]
     return L
 
@@ -567,9 +581,14 @@ def _table4(case, mets, methods) -> list[str]:
         rows.append(["**estimates**", ""] + [f"{mets[m][key].n}/{mets[m][key].runs}" for m in methods])
         L += _table(["run", "seed"] + [METHOD_LABELS[m] for m in methods], rows)
         L.append("")
-    L += ["SD / CRLB: against the x0-nuisance bound for paper, modal and ML (they estimate the "
-          "window's initial state), against the known-x0 (at rest) bound for the baselines, whose "
-          "causal filter assumes the window starts at rest.", ""]
+    kinds = {m: case.bounds.get(m, "nuisance") for m in methods}
+    nuis = [METHOD_LABELS[m] for m in methods if kinds[m] != "known"]
+    known = [METHOD_LABELS[m] for m in methods if kinds[m] == "known"]
+    L += ["SD / CRLB: against the x0-nuisance bound (the window's initial state unknown) for "
+          + ", ".join(nuis) + " -- they estimate the initial state or, the baselines, project "
+          "their filter's start-up transient out"
+          + (f"; against the known-x0 (at rest) bound for {', '.join(known)} (run with "
+             "initial_state='rest')" if known else "") + ".", ""]
     # the paper's own numbers through the same metrics
     L += ["**The paper's Table 4 through the same Eq. 57 metrics** (from its printed per-run "
           "values; our AMVs match its printed AMV row):", ""]
@@ -611,24 +630,76 @@ def _all_cases(mc: MonteCarloResult, methods) -> list[str]:
     return L
 
 
+def _rest_gain() -> str:
+    """How much the at-rest assumption would lower the tuning score (TUNED["score_rest"])."""
+    from payload_id.identification.baselines import TUNED
+
+    g = [100 * (1 - t["score_rest"][m] / t["score"][m]) for t in TUNED.values()
+         for m in t["score"] if m in t.get("score_rest", {})]
+    if not g:
+        return "the at-rest assumption was not measured"
+    return (f"assuming the window starts at rest, `initial_state='rest'`, would change their "
+            f"tuning score by {-max(g):+.0f} to {-min(g):+.0f} %")
+
+
+def _strain_bias(mc: MonteCarloResult) -> str:
+    """' by a-b %' (bias range of the baselines, strain set, 5 %), or ''."""
+    for c in mc.cases:
+        if c.sensor_set == "strain" and c.noise == 0.05:
+            b = [-c.metrics(m)[p].bias_pct for m in BASELINES if m in c.runs
+                 for p in ("mass", "inertia")]
+            b = [x for x in b if math.isfinite(x)]
+            if b:
+                return f" by {min(b):.2g}-{max(b):.2g} % at 5 % noise"
+    return ""
+
+
+def _crlb_range(mc: MonteCarloResult, methods) -> str:
+    """'at 5 % they are a-b x the CRLB (full set), c-d x (strain set)' from the cases."""
+    parts = []
+    for c in mc.cases:
+        if c.noise != 0.05:
+            continue
+        r = [c.metrics(m)[p].sd_over_crlb for m in BASELINES if m in c.runs
+             for p in ("mass", "inertia")]
+        r = [x for x in r if math.isfinite(x)]
+        if r:
+            parts.append(f"{min(r):.2g}-{max(r):.2g} x ({c.sensor_set} set)")
+    if not parts:
+        return "their SD / CRLB is in Every case"
+    low = any(c.metrics(m)[p].sd_over_crlb < 1 for c in mc.cases if c.noise == 0.05
+              for m in BASELINES if m in c.runs for p in ("mass", "inertia"))
+    return ("at 5 % their SD is " + ", ".join(parts) + " the CRLB"
+            + (" (below 1 is no contradiction: the bound holds for unbiased estimators, these are "
+               "biased, and an SD from few runs is uncertain)" if low else ""))
+
+
 def _noise_free(d, methods) -> list[str]:
-    L = ["## Noise-free check (one window per sensor set)", ""]
+    L = ["## Noise-free check (one window per sensor set)", "",
+         "*from rest*: the paper scenario's window (starts at rest); *mid-motion*: a window that "
+         "starts 0.75 s into a continuous 50 sin(3.5 t) torque (non-zero state and torque at its "
+         "first sample; `accuracy.scenarios()['mid_motion_full' / 'mid_motion_strain']`).", ""]
     rows = []
-    for s, per in d["noise_free"].items():
-        for m in methods:
-            e = per[m]
-            rows.append([s, METHOD_LABELS[m], e.status, _f(e.mass, ".6f"), _f(e.inertia, ".6f"),
-                         _f(100 * (e.mass / 100 - 1), "+.2e"), _f(100 * (e.inertia / 200 - 1), "+.2e")])
-    L += _table(["sensors", "method", "status", "m_e [kg]", "J_e [kg m^2]", "error m_e %",
-                 "error J_e %"], rows)
+    for label, key in (("from rest", "noise_free"), ("mid-motion", "mid_motion")):
+        for s, per in d.get(key, {}).items():
+            for m in methods:
+                if m not in per:
+                    continue
+                e = per[m]
+                rows.append([s, label, METHOD_LABELS[m], e.status, _f(e.mass, ".6f"),
+                             _f(e.inertia, ".6f"), _f(100 * (e.mass / 100 - 1), "+.2e"),
+                             _f(100 * (e.inertia / 200 - 1), "+.2e")])
+    L += _table(["sensors", "window", "method", "status", "m_e [kg]", "J_e [kg m^2]",
+                 "error m_e %", "error J_e %"], rows)
     L += ["", "The baselines are not exact on noise-free data: the low-pass filter commutes with "
           "the ODE, the difference schemes are exact only to the trapezoidal error of the 990 "
-          "rad/s mode, which turns ~1 rad per sample (full set: errors of a few 1e-4 %). With the "
+          "rad/s mode, which turns ~1 rad per sample (full set: errors of a few 1e-4 %, from rest and "
+          "mid-motion alike: the filter's start-up transient is projected out). With the "
           "strain set the tuned 'mixed' differentiator (theta'' from the gyro, eta'' from second "
           "differences of the strain-derived eta) is not consistent across coordinates: under the "
           "zero-order hold the quasi-static response of the 990 rad/s mode obeys the two "
           "difference formulas differently, a low-frequency effect no filter removes, so it is "
-          "biased by -0.3 to -0.6 % even noise-free -- most of its error at 5 % noise. The "
+          "biased by about -0.6 % even noise-free -- most of its error at 5 % noise. The "
           "consistent 'position' scheme (second differences of every coordinate; noise-free error "
           "2e-6) lost the tuning because double-differentiating the noisy encoder costs more.",
           ""]
@@ -641,7 +712,10 @@ def _baselines_section(mc, d, tuned, grid, seeds, used) -> list[str]:
          "L tau(t), linear in (m_e, J_e), N = 3 equations per sample, on the same noisy window. "
          "q from the encoder and the modal displacements (strain set: eta = pinv(strain rows of "
          "C_d) strain); every signal (q, q', tau) passes the same causal Butterworth low-pass "
-         "(exact for the linear ODE: filtering commutes with it, and the window starts at rest); "
+         "(exact for the linear ODE: filtering commutes with it; the filter's start-up transient, "
+         "caused by the unknown signals before the window, lies in the span of the filter's "
+         "natural modes and is projected out of every equation row, so the window need not start "
+         "at rest); "
          "q'' by the differentiator of the table: 'auto' = forward differences of the measured "
          "velocities (full set; second differences of the positions where a coordinate has no "
          "velocity channel), 'mixed' = second differences of the positions with central "
@@ -653,17 +727,24 @@ def _baselines_section(mc, d, tuned, grid, seeds, used) -> list[str]:
          "criterion mean over both parameters of MAD / truth at 5 % noise, separately per sensor "
          "set and method. Grid: " + "; ".join(
              f"{k}: " + ", ".join(f"{p} in {list(v)}" for p, v in g.items()) for k, g in grid.items()
-             if g) + ".", ""]
+             if g) + " (APSA: the regression grid reduced to cutoff 0.5-2 Hz, orders 2 and 4, "
+         "differentiators auto / mixed; see `baselines.TUNED`). The tuning assumes nothing about "
+         "the window's start (initial_state = 'estimate'); the last column shows the same "
+         "settings with the at-rest assumption, valid for this scenario only.", ""]
     rows = []
     for s, per in used.items():
         for m, st in per.items():
             r = st["regression"]
             own = ", ".join(f"{k} = {v}" for k, v in st.items() if k != "regression")
             score = tuned.get(s, {}).get("score", {}).get(m)
+            srest = tuned.get(s, {}).get("score_rest", {}).get(m)
             rows.append([s, METHOD_LABELS[m], _f(r["cutoff_hz"], "g"), str(r["filter_order"]),
-                         r["differentiator"], own or "-", "-" if score is None else f"{100 * score:.3g} %"])
-    L += _table(["sensors", "method", "cutoff [Hz]", "order", "differentiator", "own parameters",
-                 "tuning score (mean MAD/truth)"], rows)
+                         r["differentiator"], r.get("initial_state", "estimate"), own or "-",
+                         "-" if score is None else f"{100 * score:.3g} %",
+                         "-" if srest is None else f"{100 * srest:.3g} %"])
+    L += _table(["sensors", "method", "cutoff [Hz]", "order", "differentiator", "initial state",
+                 "own parameters", "tuning score (mean MAD/truth)",
+                 "same with initial_state='rest'"], rows)
     L += ["", "**Errors-in-variables: AMV of the regression against the filter cutoff** (full "
           f"states, 5 % noise, evaluation seeds, {d['cutoff_sweep'][0][3]} runs; RLS with the "
           "tuned forgetting factor). The regressors q'' are noisy, so least squares is biased "
@@ -682,9 +763,11 @@ def _figures_section(figs) -> list[str]:
         return ["## Figures", "", "(not written: run without --no-figures)", ""]
     cap = {
         "fig03": "Fig. 3: input torque tau = 50 sin(3.5 t), 0..1.8 s.",
-        "fig04": "Fig. 4: rigid rotation delta theta and rate, noise-free and one 5 % run.",
-        "fig05": "Fig. 5: modal displacements and velocities (the dark band in the velocities is "
-                 "the 990 rad/s = 158 Hz mode).",
+        "fig04": "Fig. 4: rigid rotation delta theta and rate, noise-free and one 5 % run; "
+                 "right: a 50 ms zoom (shaded on the left).",
+        "fig05": "Fig. 5: modal displacements and velocities, noise-free and one 5 % run; the "
+                 "dark band in the velocities is the 990 rad/s = 158 Hz mode, resolved in the "
+                 "50 ms zoom on the right.",
         "fig06": "Fig. 6: OKID one-step prediction error (observer order p = 1, the paper chain's "
                  "own setting) for the first three outputs at 5 % noise, and its running variance.",
         "fig07": "Fig. 7: Hankel singular values of the Markov parameters recovered by OKID. The "
@@ -715,23 +798,29 @@ def _differences(mc, d, mets, methods) -> list[str]:
         if c.sensor_set == "full" and c.noise == 1e-4 and "paper" in c.runs:
             tiny = c.metrics("paper")
     items = [
-        f"**The paper's chain returns no estimate at 5 % noise** ({n_paper}/{len(mc.case('full', 0.05).seeds)} "
-        "runs here; docs/sensitivity.md: 0/20, and already 3-10 % errors at 1e-4 noise"
+        ("**The paper's chain returns no estimate at 5 % noise**" if n_paper == 0 else
+         "**The paper's chain rarely returns an estimate at 5 % noise**"
+         if n_paper < len(mc.case('full', 0.05).seeds) else
+         "**The paper's chain is far less accurate at 5 % noise than the paper reports**")
+        + f" ({n_paper}/{len(mc.case('full', 0.05).seeds)} "
+        "runs with an estimate here; docs/sensitivity.md: 0/20, and already 3-10 % errors at "
+        "1e-4 noise"
         + (f"; here at 1e-4: MAD {tiny['mass'].mad:.3g} kg / {tiny['inertia'].mad:.3g} kg m^2, "
            f"{tiny['mass'].n} estimates" if tiny else "")
         + "). The paper reports 100.99 kg / 199.68 kg m^2. We implement the chain as written "
         "(OKID Eq. 20-29, ERA Eq. 30-36, Eq. 47-54); OKID's least squares regresses the outputs on "
         "their own noisy past (errors-in-variables), the single 3.5 rad/s sinusoid is persistently "
         "exciting of order 2 only, and the 990 rad/s mode is barely excited (its Hankel singular "
-        "values are ~1e-6 of the largest, Fig. 7), so at 5 % the realized model has no oscillating "
-        "mode near either frequency (Table 2). Our modal stage and ML are the estimators that do "
+        "values are ~1e-6 of the largest, Fig. 7), so at 5 % the realized model rarely has an "
+        "oscillating mode near either frequency (Table 2). Our modal stage and ML are the estimators that do "
         "reach the paper's claimed accuracy, and more (RSD ~0.03-0.2 %).",
         "**Noise definition.** The paper says only '5 % of Gaussian random measurement noise'. "
         "We use SD = 5 % of each channel's RMS over the window, white and independent at 1 kHz. "
         "Any definition that puts less noise into the band of the identification (smaller SD, "
         "noise relative to a peak value spread over fewer samples, or noise added to the "
-        "Markov parameters instead of the outputs) would make the paper's chain work; none is "
-        "stated, so we do not guess.",
+        "Markov parameters instead of the outputs) might explain the paper's result, but the "
+        "chain would need far less noise than ours: it already errs at 1e-4 (Every case). None "
+        "is stated, so we do not guess.",
         "**Hankel size.** The paper uses alpha = beta = 5 and reads model order 6 off the singular "
         "values (Fig. 7). With one input the Hankel matrix has rank <= beta r = 5, so order 6 is "
         "not realizable with beta = 5; we use alpha = beta = 40 (era.py).",
@@ -756,9 +845,12 @@ def _differences(mc, d, mets, methods) -> list[str]:
             f"{r[0]:.1f} kg / {r[1]:.1f} kg m^2 at {fc:g} Hz" for fc, _, r, _ in d["cutoff_sweep"]
             if fc in (5.0, 10.0, 20.0)) + ")" if d.get("cutoff_sweep") else "")
         + ", which is our explanation of the paper's low RLS. With the strain-gauge set they are "
-        "biased low by 0.2-0.6 % through the 'mixed' differentiator (noise-free check). The "
-        "baselines use the knowledge that the window starts at rest (causal filter from zero) "
-        "and, with the full set, the measured modal velocities; they are 5-30 x the CRLB.",
+        "biased low" + _strain_bias(mc) + " through the 'mixed' differentiator (noise-free "
+        "check). The "
+        "baselines do not use the knowledge that the window starts at rest (their filter's "
+        "start-up transient is projected out, as the ML estimates the initial state; "
+        + _rest_gain() + ") and, with the full "
+        "set, use the measured modal velocities; " + _crlb_range(mc, methods) + ".",
         "**Statistics.** Eq. 57 is used literally: MAD about the truth, SD with 1/N, RSD = SD / AMV. "
         "With N = 10 an SD is uncertain by ~25 %; the default of the Monte Carlo runner is N = 100.",
     ]

@@ -28,10 +28,23 @@ Signals: the same noisy window every other method sees.
   differentiator below. Accelerometer channels are not used.
 
 Filter (``RegressionSettings.cutoff_hz``, ``filter_order``): every signal -- q, the velocities
-*and* tau -- passes the same causal Butterworth low-pass (second-order sections, zero initial
-state). A linear time-invariant filter commutes with the linear ODE, so the filtered signals
-satisfy the same equation ("parallel filtering", no phase-lag error); a window that starts at
-rest needs no start-up trimming (other windows: ``trim_start``). The cutoff trades noise against
+*and* tau -- passes the same causal Butterworth low-pass (second-order sections). A linear
+time-invariant filter commutes with the linear ODE, so the filtered signals satisfy the same
+equation ("parallel filtering", no phase-lag error) -- had the filter seen the signals before the
+window too. It starts from a zero state at the window's first sample instead, which is right
+only for a window that starts at rest with zero torque before it. Otherwise each filtered signal
+differs from the ideal one by a free response of the filter, a combination of its natural modes
+p_i^k (k = sample index, p_i the filter's poles); every equation row is a linear combination of
+filtered signals and of differences of them, so its error is such a combination too, with
+unknown coefficients per row. ``initial_state="estimate"`` (default) makes those coefficients
+unknowns of the least squares and eliminates them: every row's time series of Xi and delta is
+projected onto the orthogonal complement of the modes (Frisch-Waugh; ``filter_order`` unknowns
+per row, ``Regression.n_nuisance`` in all). Noise-free windows that start mid-motion are then
+recovered to the difference scheme's accuracy (2e-6 .. 3e-5, test_evaluation.py), the same as
+from rest. The projection uses the whole window, so RLS and APSA run over a projected window
+(they are recursive over its samples, not causal in real time); ``initial_state="rest"`` skips
+it (strictly causal, exact only from rest; tested to fail mid-motion), ``trim_start`` discards
+the start instead. The cutoff trades noise against
 information: the regressors are noisy, and errors-in-variables biases least squares towards
 zero -- strongly so above a few Hz, which is how we read the paper's low RLS -- while below ~5 Hz
 the flexible modes (29.4 and 990 rad/s) are filtered out and the payload is read from the rigid
@@ -84,7 +97,9 @@ Equations as implemented:
   after each, let it travel from w(0) = 0 and then settle; the estimate is the mean of the last
   sweep's iterates (``average_last``) or the last iterate. No covariance (NaN).
 
-RLS and APSA start from w(0) = 0 (no prior knowledge of the payload).
+RLS and APSA start from w(0) = 0 (no prior knowledge of the payload). Neither they nor the batch
+LS assume that the window starts at rest (``initial_state="estimate"``), like the ML, which
+estimates the window's initial state.
 
 Tuning (fair: each method gets its own parameters, chosen on seeds the evaluation never uses):
 :func:`tune` -- a grid search by coordinate descent over the regression settings and the
@@ -126,8 +141,12 @@ class RegressionSettings:
 
     cutoff_hz: low-pass cutoff [Hz] (None: no filter); filter_order: Butterworth order;
     trim_start / trim_end: seconds discarded at the window's ends (filter start-up for windows that
-    do not start at rest); row_weighting: "rms" (each equation row scaled to unit RMS of delta)
-    or "none".
+    do not start at rest, as an alternative to ``initial_state="estimate"``); row_weighting: "rms"
+    (each equation row scaled to unit RMS of delta) or "none"; initial_state: "estimate" (the
+    filter's start-up transient, caused by the unknown signals before the window, is removed by
+    projecting every equation row onto the complement of the filter's natural modes; correct
+    for any window) or "rest" (no correction: exact only for a window that starts at rest, with
+    zero torque before it).
     """
 
     cutoff_hz: float | None = 2.0
@@ -136,6 +155,7 @@ class RegressionSettings:
     trim_end: float = 0.0
     row_weighting: str = "rms"
     differentiator: str = "auto"
+    initial_state: str = "estimate"
 
     def __post_init__(self) -> None:
         if self.cutoff_hz is not None and not self.cutoff_hz > 0:
@@ -149,6 +169,9 @@ class RegressionSettings:
         if self.differentiator not in ("auto", "velocity", "position", "mixed"):
             raise ValueError("differentiator must be 'auto', 'velocity', 'position' or 'mixed', "
                              f"got {self.differentiator!r}")
+        if self.initial_state not in ("estimate", "rest"):
+            raise ValueError("initial_state must be 'estimate' or 'rest', "
+                             f"got {self.initial_state!r}")
 
 
 @dataclass(frozen=True)
@@ -229,6 +252,7 @@ class Regression:
     qdd: np.ndarray
     tau: np.ndarray
     notes: list[str] = field(default_factory=list)
+    n_nuisance: int = 0     # per-row transient coefficients projected out (initial_state)
 
     @property
     def n_samples(self) -> int:
@@ -249,6 +273,31 @@ def _lowpass(x: np.ndarray, dt: float, s: RegressionSettings) -> np.ndarray:
         raise ValueError(f"cutoff {s.cutoff_hz} Hz is not below the Nyquist frequency {nyq} Hz")
     sos = scipy.signal.butter(s.filter_order, s.cutoff_hz / nyq, output="sos")
     return scipy.signal.sosfilt(sos, x, axis=-1)
+
+
+def _transient_basis(n: int, dt: float, s: RegressionSettings) -> np.ndarray:
+    """Orthonormal basis (n, r) of the free responses of the low-pass filter over n samples.
+
+    The causal filter starts from a zero state at the window's first sample; the signals before
+    the window would have left it in some unknown state x0. The difference between the two
+    outputs is a free response of the filter, a combination of its natural modes p_i^k (the
+    Butterworth poles are distinct; complex pairs give Re and Im). Every regression signal is a
+    linear combination of filtered signals, differences and half-sample averages of them, so the
+    error of every equation row lies in this span too (shifts of p^k stay in it)."""
+    nyq = 0.5 / dt
+    _, poles, _ = scipy.signal.butter(s.filter_order, s.cutoff_hz / nyq, output="zpk")
+    k = np.arange(n, dtype=float)
+    cols = []
+    for p in poles:
+        if p.imag < -1e-12 * abs(p):
+            continue                                        # the conjugate of a pole already used
+        pk = np.exp(k * np.log(complex(p)))
+        cols.append(pk.real)
+        if abs(p.imag) > 1e-12 * abs(p):
+            cols.append(pk.imag)
+    g = np.column_stack(cols)
+    u, sv, _ = np.linalg.svd(g / np.linalg.norm(g, axis=0), full_matrices=False)
+    return u[:, sv > 1e-10 * sv[0]]
 
 
 def _signals(window, model: ManipulatorModel, sensors: SensorSet, dt: float,
@@ -310,6 +359,7 @@ def build_regression(window, plant, sensors: SensorSet,
         qdh = 0.5 * (qd[:, 1:] + qd[:, :-1])
         tauh = tau[:-1]
         th = t[:-1] + 0.5 * dt
+        offset = 0                      # sample k of the regression is raw sample k (and k+1)
         notes.append("q'' = forward difference of the measured velocities")
     else:
         # hat kernel: q''(k) = (q(k+1) - 2 q(k) + q(k-1)) / dt^2 (or the central difference of a
@@ -324,6 +374,7 @@ def build_regression(window, plant, sensors: SensorSet,
         qh = q[:, 1:-1]
         tauh = 0.5 * (tau[1:-1] + tau[:-2])
         th = t[1:-1]
+        offset = 1                      # sample k of the regression is raw sample k + 1
         used = [j for j in range(N) if scheme == "mixed" and vel[j] is not None]
         notes.append("q'' = second difference of the positions"
                      + (f" (central difference of the measured velocity for "
@@ -339,6 +390,18 @@ def build_regression(window, plant, sensors: SensorSet,
     xi = np.stack([(a_m @ qdd).T, (a_j @ qdd).T], axis=-1)          # (K, N, 2)
     delta = (-(model.link_mass_matrix @ qdd) - model.stiffness_matrix @ qh).T
     delta += (model.input_matrix[:, 0][:, None] * tauh[None, :]).T
+    n_nuisance = 0
+    if s.cutoff_hz is not None and s.initial_state == "estimate":
+        # the filter's start-up transient: free per-row coefficients of the filter's natural
+        # modes, eliminated by projecting every row's time series onto their complement
+        # (Frisch-Waugh: the same w as the least squares with those coefficients as unknowns)
+        g = _transient_basis(t.size, dt, s)[offset + k0: offset + k1]
+        q_b, _ = np.linalg.qr(g)
+        kk = xi.shape[0]
+        xi = xi - (q_b @ (q_b.T @ xi.reshape(kk, -1))).reshape(xi.shape)
+        delta = delta - q_b @ (q_b.T @ delta)
+        n_nuisance = q_b.shape[1] * N
+        notes.append(f"filter start-up transient projected out ({q_b.shape[1]} modes per row)")
     if s.row_weighting == "rms":
         row = np.sqrt(np.mean(delta**2, axis=0))
         row[~(row > 0)] = 1.0
@@ -346,7 +409,7 @@ def build_regression(window, plant, sensors: SensorSet,
         row = np.ones(delta.shape[1])
     col = np.sqrt(np.mean((xi / row[None, :, None]) ** 2, axis=(0, 1)))
     col[~(col > 0)] = 1.0
-    return Regression(xi, delta, row, 1.0 / col, th, qh, qdh, qdd, tauh, notes)
+    return Regression(xi, delta, row, 1.0 / col, th, qh, qdh, qdd, tauh, notes, n_nuisance)
 
 
 # --------------------------------------------------------------------------------------------
@@ -364,9 +427,10 @@ class BaselineFit:
     notes: list[str] = field(default_factory=list)
 
 
-def _residual_cov(x2: np.ndarray, d1: np.ndarray, w: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, float]:
+def _residual_cov(x2: np.ndarray, d1: np.ndarray, w: np.ndarray, col: np.ndarray,
+                  n_nuisance: int = 0) -> tuple[np.ndarray, float]:
     r = d1 - x2 @ w
-    dof = max(x2.shape[0] - 2, 1)
+    dof = max(x2.shape[0] - 2 - n_nuisance, 1)
     s2 = float(r @ r) / dof
     try:
         cov_s = s2 * np.linalg.inv(x2.T @ x2)
@@ -380,7 +444,7 @@ def fit_batch_ls(reg: Regression) -> BaselineFit:
     x, d = reg.scaled()
     x2, d1 = x.reshape(-1, 2), d.reshape(-1)
     w, *_ = np.linalg.lstsq(x2, d1, rcond=None)
-    cov, rms = _residual_cov(x2, d1, w, reg.col_scale)
+    cov, rms = _residual_cov(x2, d1, w, reg.col_scale, reg.n_nuisance)
     return BaselineFit(w * reg.col_scale, cov, None, rms)
 
 
@@ -404,7 +468,7 @@ def fit_rls(reg: Regression, gamma: float = 1.0, z0: float = 1e6,
     x2, d1 = x.reshape(-1, 2), d.reshape(-1)
     r = d1 - x2 @ w
     rms = math.sqrt(float(np.mean(r * r)))
-    s2 = float(r @ r) / max(r.size - 2, 1)
+    s2 = float(r @ r) / max(r.size - 2 - reg.n_nuisance, 1)
     cov = s2 * Z * np.outer(reg.col_scale, reg.col_scale)
     return BaselineFit(w * reg.col_scale, cov, hist * reg.col_scale, rms)
 
@@ -598,48 +662,51 @@ def tune(method: str, windows: Iterable, config, truth: Sequence[float],
             "evaluated": len(scores), "table": table}
 
 
+def _reg(cutoff_hz: float, filter_order: int, differentiator: str) -> dict[str, Any]:
+    """A regression settings dict (the fields not tuned at their defaults)."""
+    return settings_to_dict(RegressionSettings(cutoff_hz=cutoff_hz, filter_order=filter_order,
+                                               differentiator=differentiator))
+
+
+def _tuned_set(scenario: str, regs: Mapping[str, tuple], own: Mapping[str, Mapping[str, Any]],
+               mad: Mapping[str, list], score: Mapping[str, float],
+               score_rest: Mapping[str, float]) -> dict[str, Any]:
+    """One sensor set's entry of :data:`TUNED`: regs[method] = (cutoff_hz, filter_order,
+    differentiator), own[method] = the method's own parameters (settings class defaults for the
+    rest)."""
+    settings = {}
+    for m in BASELINE_METHODS:
+        kind = SETTINGS_TYPES[m]
+        d = settings_to_dict(kind(**own.get(m, {})))
+        d["regression"] = _reg(*regs[m])
+        settings[m] = d
+    return {"scenario": scenario, "seeds": [TUNING_SEEDS[0], TUNING_SEEDS[-1]],
+            "settings": settings, "mad": dict(mad), "score": dict(score),
+            "score_rest": dict(score_rest)}
+
+
 #: Tuned settings: ``tune()`` on :data:`TUNING_SEEDS` (20 noisy windows per sensor set, 5 %
-#: noise, paper scenario, :data:`TUNING_GRID`, 2 rounds), run on 2026-12-14. "mad" is the MAD
-#: [kg, kg m^2] on the tuning seeds, "score" the criterion (mean MAD / truth).
+#: noise, paper scenario, 2 rounds, ``initial_state="estimate"``), run on 2026-12-14: batch LS
+#: and RLS on :data:`TUNING_GRID`; APSA on TUNING_GRID's own grid with a reduced regression grid
+#: (cutoff 0.5-2 Hz, orders 2 and 4, differentiators auto / mixed) from its previous optimum.
+#: "mad" is the MAD [kg, kg m^2] on the tuning seeds, "score" the criterion (mean MAD / truth),
+#: "score_rest" the criterion of the same settings with ``initial_state="rest"`` (valid here only
+#: because the paper's window starts at rest).
 TUNED: dict[str, dict[str, Any]] = {
-    "full": {
-        "scenario": "paper_full (all six states), 5 % noise",
-        "seeds": [TUNING_SEEDS[0], TUNING_SEEDS[-1]],
-        "settings": {
-            "batch_ls": {"regression": {"cutoff_hz": 1.25, "filter_order": 2, "trim_start": 0.0,
-                                        "trim_end": 0.0, "row_weighting": "rms",
-                                        "differentiator": "mixed"}},
-            "rls": {"regression": {"cutoff_hz": 1.25, "filter_order": 2, "trim_start": 0.0,
-                                   "trim_end": 0.0, "row_weighting": "rms",
-                                   "differentiator": "auto"},
-                    "gamma": 0.9995, "z0": 1e6},
-            "apsa": {"regression": {"cutoff_hz": 0.75, "filter_order": 2, "trim_start": 0.0,
-                                    "trim_end": 0.0, "row_weighting": "rms",
-                                    "differentiator": "mixed"},
-                     "mu": 0.01, "chi": 1e-3, "order": 32, "passes": 10, "decay": 0.5,
-                     "average_last": True},
-        },
-        "mad": {"batch_ls": [0.3490, 0.4557], "rls": [0.3570, 0.4009], "apsa": [0.4601, 0.4318]},
-        "score": {"batch_ls": 0.002884, "rls": 0.002787, "apsa": 0.003380},
-    },
-    "strain": {
-        "scenario": "paper_strain (encoder + gyro + gauges at 0.1 / 0.4 / 0.7 m), 5 % noise",
-        "seeds": [TUNING_SEEDS[0], TUNING_SEEDS[-1]],
-        "settings": {
-            "batch_ls": {"regression": {"cutoff_hz": 0.5, "filter_order": 2, "trim_start": 0.0,
-                                        "trim_end": 0.0, "row_weighting": "rms",
-                                        "differentiator": "mixed"}},
-            "rls": {"regression": {"cutoff_hz": 0.5, "filter_order": 2, "trim_start": 0.0,
-                                   "trim_end": 0.0, "row_weighting": "rms",
-                                   "differentiator": "mixed"},
-                    "gamma": 0.999, "z0": 1e6},
-            "apsa": {"regression": {"cutoff_hz": 1.5, "filter_order": 4, "trim_start": 0.0,
-                                    "trim_end": 0.0, "row_weighting": "rms",
-                                    "differentiator": "mixed"},
-                     "mu": 0.01, "chi": 1e-3, "order": 1, "passes": 20, "decay": 0.5,
-                     "average_last": True},
-        },
-        "mad": {"batch_ls": [0.5852, 1.1102], "rls": [0.5559, 1.1082], "apsa": [0.4569, 1.3083]},
-        "score": {"batch_ls": 0.005702, "rls": 0.005550, "apsa": 0.005555},
-    },
+    "full": _tuned_set(
+        "paper_full (all six states), 5 % noise",
+        regs={"batch_ls": (1.0, 2, "auto"), "rls": (1.25, 2, "auto"), "apsa": (0.75, 2, "mixed")},
+        own={"rls": {"gamma": 0.9995, "z0": 1e6},
+             "apsa": {"mu": 0.01, "chi": 1e-3, "order": 32, "passes": 10, "decay": 0.5}},
+        mad={"batch_ls": [0.3939, 0.4439], "rls": [0.4012, 0.3912], "apsa": [0.4228, 0.4879]},
+        score={"batch_ls": 0.003079, "rls": 0.002984, "apsa": 0.003334},
+        score_rest={"batch_ls": 0.002912, "rls": 0.002787, "apsa": 0.003380}),
+    "strain": _tuned_set(
+        "paper_strain (encoder + gyro + gauges at 0.1 / 0.4 / 0.7 m), 5 % noise",
+        regs={"batch_ls": (1.25, 2, "mixed"), "rls": (1.25, 2, "mixed"), "apsa": (0.5, 2, "mixed")},
+        own={"rls": {"gamma": 1.0, "z0": 1e6},
+             "apsa": {"mu": 0.003, "chi": 1e-3, "order": 1, "passes": 20, "decay": 0.7}},
+        mad={"batch_ls": [0.5571, 1.5453], "rls": [0.5571, 1.5453], "apsa": [0.6850, 1.3396]},
+        score={"batch_ls": 0.006649, "rls": 0.006649, "apsa": 0.006774},
+        score_rest={"batch_ls": 0.006248, "rls": 0.006248, "apsa": 0.005781}),
 }
