@@ -74,6 +74,8 @@ def generate_launch_description():
             parameters=[params_path, {
                 'use_sim_time': ParameterValue(use_sim_time, value_type=bool),
                 'real_time_factor': ParameterValue(real_time_factor, value_type=float),
+                # the identifier (started beside it) must see the first sample: wait for it
+                'wait_for_subscribers': 1,
             }]),
         Node(
             package=PACKAGE, executable='identifier', name='identifier',

@@ -77,6 +77,35 @@ def load_params_file(path: str | Path, node_name: str, namespace: str = "") -> d
     return out
 
 
+def has_section(path: str | Path, node_name: str, namespace: str = "") -> bool:
+    """True if the params file has an entry for ``node_name`` itself (not only ``/**``)."""
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    if not isinstance(doc, dict):
+        return False
+    names = _node_patterns(node_name, namespace)
+    return any(str(k) not in ("/**", "**", "*", "/*") and
+               any(fnmatch.fnmatchcase(n, str(k)) for n in names) for k in doc)
+
+
+def check_sensor_consistency(simulator: dict[str, Any], identifier: dict[str, Any]) -> None:
+    """Raise :class:`ParameterError` naming the first ``sensors.*`` parameter on which the
+    simulator's and the identifier's parameters (flat, from the same params files) disagree:
+    the identifier must be configured with the sensors the simulator publishes."""
+    sim = resolve(SENSOR_PARAMETERS, {k: v for k, v in simulator.items()
+                                      if k.startswith("sensors.")})
+    ide = resolve(SENSOR_PARAMETERS, {k: v for k, v in identifier.items()
+                                      if k.startswith("sensors.")})
+    for spec in SENSOR_PARAMETERS:
+        a, b = list(sim[spec.name]), list(ide[spec.name])
+        if a != b:
+            raise ParameterError(spec.name, f"the params file gives the simulator {a} and the "
+                                            f"identifier {b}: the identifier must be configured "
+                                            "with the sensors the simulator publishes")
+
+
 # --- parameter declarations shared by the nodes, `payload-id identify` and replay ----------------
 from payload_id.identification.pipeline import METHODS, IdentifierConfig  # noqa: E402
 from payload_id.model.parameters import PlantParameters, ParameterRangeError  # noqa: E402
@@ -165,7 +194,7 @@ def sensors_from_params(params: dict[str, Any], plant: PlantParameters) -> Senso
         sensors = SensorSet.from_params(params)
         sensors.validate_for(ManipulatorModel(plant))
     except SensorConfigError as exc:
-        raise ParameterError("sensors", str(exc)) from exc
+        raise ParameterError(exc.parameter, str(exc)) from exc
     return sensors
 
 

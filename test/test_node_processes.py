@@ -2,23 +2,28 @@
 
 Loopback only (``PAYLOAD_ID_DDS_LOOPBACK=1`` and ``--loopback``: the shipped CycloneDDS
 configuration, interface lo, no multicast) on a random ROS_DOMAIN_ID in [100, 200]; every wait
-is bounded. Skipped only if cyclonedds is not importable.
+is bounded. Processes are started and stopped with test/processes.py. Skipped only if
+cyclonedds is not importable.
 """
 from __future__ import annotations
 
-import os
-import random
-import re
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip("cyclonedds", reason="cyclonedds is not importable: the built-in DDS "
                                          "runtime cannot run (pip install cyclonedds)")
+
+from processes import (  # noqa: E402
+    ProcessGroup,
+    dds_env,
+    node_cmd,
+    random_domain,
+    simulator_steps,
+    stop,
+    wait,
+)
 
 from payload_id.nodes.samples import (  # noqa: E402
     TOPIC_DIAGNOSTICS,
@@ -28,53 +33,30 @@ from payload_id.nodes.samples import (  # noqa: E402
 )
 from payload_id.ros.dds.runtime import DdsRuntime  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-PARAMS_FILE = ROOT / "msg_configs" / "paper_full_states.yaml"
 SIM_SECONDS = 20.0
 CHANGE_AT = 10.0
 OLD, NEW = (100.0, 200.0), (150.0, 300.0)
 RUN_DEADLINE_S = 60.0  # the whole two-process run
-EXIT_TIMEOUT_S = 15.0
 
 
 @pytest.fixture
-def dds_env(monkeypatch):
-    domain = random.randint(100, 200)
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1",
-                "PYTHONPATH": str(ROOT) + os.pathsep + env.get("PYTHONPATH", ""),
-                "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+def dds(monkeypatch, tmp_path):
+    """(environment of the node processes, their ProcessGroup); the in-process monitors use
+    the same domain."""
+    env = dds_env(random_domain(100, 200))
+    monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
     monkeypatch.setenv("PAYLOAD_ID_DDS_LOOPBACK", "1")
-    return env
-
-
-def _start(role: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "payload_id.ros.executables", role, "--dds", "--loopback",
-           "--ros-args", "--params-file", str(PARAMS_FILE), *ros_args]
-    return subprocess.Popen(cmd, env=env, cwd=str(ROOT), stdout=subprocess.DEVNULL,
-                            stderr=log.open("w"))
-
-
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> int:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        return proc.wait(timeout=EXIT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=5)
-        pytest.fail(f"process did not stop within {EXIT_TIMEOUT_S} s after signal {sig}")
+    with ProcessGroup(env, tmp_path) as procs:
+        yield procs
 
 
 def _truth(stamp_ns: int) -> tuple[float, float]:
     return NEW if stamp_ns >= CHANGE_AT * 1e9 else OLD
 
 
-def test_two_processes_identify_track_change_and_lose_nothing(dds_env, tmp_path):
+def test_two_processes_identify_track_change_and_lose_nothing(dds):
     estimates, diagnostics, truths = [], [], []
     monitor = DdsRuntime("test_monitor", loopback=True)
-    procs: list[subprocess.Popen] = []
     try:
         monitor.create_subscription(TOPIC_ESTIMATE, TOPIC_TYPES[TOPIC_ESTIMATE], estimates.append)
         monitor.create_subscription(TOPIC_DIAGNOSTICS, TOPIC_TYPES[TOPIC_DIAGNOSTICS],
@@ -83,20 +65,17 @@ def test_two_processes_identify_track_change_and_lose_nothing(dds_env, tmp_path)
                                                 truths.append)
         # the simulator first: it must wait for the identifier (wait_for_subscribers) and lose
         # not even the first sample to discovery
-        sim = _start("simulator", [
+        sim = dds.start("sim", node_cmd("simulator", [
             "-p", "linear:=true", "-p", "duration:=0.0", "-p", "real_time_factor:=5.0",
             "-p", f"payload.change_time:={CHANGE_AT}", "-p", f"payload.new_mass:={NEW[0]}",
             "-p", f"payload.new_inertia:={NEW[1]}", "-p", "wait_for_subscribers:=1",
-            "--log-level", "info"], dds_env, tmp_path / "sim.log")
-        procs.append(sim)
+            "--log-level", "info"]))
         deadline = time.monotonic() + RUN_DEADLINE_S
         while truth_sub.matched_publications() < 1:  # its publishers exist: it is waiting
             monitor.spin_once(0.02)
-            assert sim.poll() is None and time.monotonic() < deadline, \
-                (tmp_path / "sim.log").read_text()
+            assert sim.poll() is None and time.monotonic() < deadline, sim.logs()
         assert not truths  # nothing published before a subscriber on the measurements
-        ident = _start("identifier", ["--log-level", "info"], dds_env, tmp_path / "id.log")
-        procs.append(ident)
+        ident = dds.start("ident", node_cmd("identifier", ["--log-level", "info"]))
 
         while time.monotonic() < deadline:
             monitor.spin_once(0.05)
@@ -123,23 +102,20 @@ def test_two_processes_identify_track_change_and_lose_nothing(dds_env, tmp_path)
         assert late_diag and late_diag[0].level == 0, late_diag
         assert late_est and late_est[0].stamp_ns >= 16_800_000_000 - 1_000_000
 
-        assert _stop(sim) == 0
-        sim_log = (tmp_path / "sim.log").read_text()
-        steps = int(re.search(r"stopped after (\d+) steps", sim_log).group(1))
+        assert stop(sim) == 0
+        sim_log = sim.err_text()
+        steps = simulator_steps(sim_log)
         time.sleep(1.0)  # let the last samples arrive
-        assert _stop(ident) == 0
+        assert stop(ident) == 0
         t_end = time.monotonic() + 10.0
         while time.monotonic() < t_end and not any(
                 dict(d.values).get("final") == "true" for d in diagnostics):
             monitor.spin_once(0.05)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(timeout=5)
+        dds.kill_all()
         monitor.close()
 
-    id_log = (tmp_path / "id.log").read_text()
+    id_log = ident.err_text()
     assert steps >= SIM_SECONDS * 1000, sim_log
     assert "flow control: /identifier reports its progress" in sim_log
     # estimates: within 1 % of the truth at the window end; bursts end at 1.8, 6.8, 11.8, ...
@@ -177,29 +153,18 @@ def test_two_processes_identify_track_change_and_lose_nothing(dds_env, tmp_path)
     ("identifier", "windoww", "1.0"),
     ("identifier", "trigger", "sometimes"),
 ])
-def test_invalid_parameter_exits_nonzero_naming_it(dds_env, tmp_path, role, param, value):
-    log = tmp_path / "err.log"
-    proc = _start(role, ["-p", f"{param}:={value}"], dds_env, log)
-    try:
-        rc = proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=5)
-    err = log.read_text()
+def test_invalid_parameter_exits_nonzero_naming_it(dds, role, param, value):
+    proc = dds.start("err", node_cmd(role, ["-p", f"{param}:={value}"]))
+    rc = wait(proc, 30)
+    err = proc.err_text()
     assert rc == 2, err
     assert f"error: parameter '{param}'" in err, err
 
 
-def test_sigterm_stops_the_simulator_with_exit_zero(dds_env, tmp_path):
-    proc = _start("simulator", ["-p", "real_time_factor:=1.0", "-p", "linear:=true",
-                                "--log-level", "info"], dds_env, tmp_path / "sim.log")
-    try:
-        time.sleep(3.0)  # start-up and ~1 s of wall-clock simulation
-        assert proc.poll() is None, (tmp_path / "sim.log").read_text()
-        assert _stop(proc, signal.SIGTERM) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=5)
-    assert re.search(r"stopped after (\d+) steps", (tmp_path / "sim.log").read_text())
+def test_sigterm_stops_the_simulator_with_exit_zero(dds):
+    proc = dds.start("sim", node_cmd("simulator", ["-p", "real_time_factor:=1.0",
+                                                   "-p", "linear:=true", "--log-level", "info"]))
+    time.sleep(3.0)  # start-up and ~1 s of wall-clock simulation
+    assert proc.poll() is None, proc.logs()
+    assert stop(proc, signal.SIGTERM) == 0
+    assert simulator_steps(proc.err_text()) >= 0

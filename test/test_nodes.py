@@ -167,7 +167,7 @@ def _inject(steps):
         joint, link = steps[k][0], steps[k][1]
         if k == 3000:  # joint lost
             msgs += [(TOPIC_LINK_STATES, link)]
-        elif k == 3500:  # joint sent again after its pair
+        elif k == 3500:  # joint sent again after its pair (identical: ignored)
             msgs += [(TOPIC_JOINT_STATES, joint), (TOPIC_LINK_STATES, link),
                      (TOPIC_JOINT_STATES, joint)]
         elif k == 4000:  # 4001 arrives before 4000
@@ -182,7 +182,11 @@ def _inject(steps):
             short = StateSample(link.stamp_ns, link.names[:1], link.position[:1],
                                 link.velocity[:1])
             msgs += [(TOPIC_JOINT_STATES, joint), (TOPIC_LINK_STATES, short)]
-        elif k == 4600:  # joint twice while its link is pending
+        elif k == 4600:  # joint twice, different values, while its link is pending
+            msgs += [(TOPIC_JOINT_STATES, joint),
+                     (TOPIC_JOINT_STATES, dataclasses.replace(joint, effort=(1.0,))),
+                     (TOPIC_LINK_STATES, link)]
+        elif k == 4700:  # an identical second copy (a redelivery): ignored, no split
             msgs += [(TOPIC_JOINT_STATES, joint), (TOPIC_JOINT_STATES, joint),
                      (TOPIC_LINK_STATES, link)]
         elif k == 6000:  # inf inside the second burst: that burst's window is dropped
@@ -204,8 +208,8 @@ def test_counters_exact_under_injected_faults_and_estimates_stay_correct(plain_r
     node = IdentifierNode({"background": False})
     pubs = feed(node, _inject(plain_run))
     expected = IdentifierCounters(
-        received_joint=20002, received_link=20000, rejected=2, duplicates=2, out_of_order=3,
-        unpaired=3, paired=19993, nonfinite=2, gaps=4, missing_samples=4, splits=11,
+        received_joint=20003, received_link=20000, rejected=2, duplicates=3, out_of_order=3,
+        unpaired=3, paired=19993, nonfinite=2, gaps=4, missing_samples=4, splits=10,
         windows=3, estimates=3, errors=0, warnings=0, dropped_windows=1)
     assert node.counters == expected
     est = estimates(pubs)
@@ -249,7 +253,15 @@ def test_mismatched_sensor_configuration_is_rejected_with_reason(plain_run):
     (SimulatorNode, {"plant.n_modes": 0}, "plant.n_modes"),
     (SimulatorNode, {"real_time_factor": -1.0}, "real_time_factor"),
     (SimulatorNode, {"max_backlog": 5000}, "max_backlog"),  # beyond the reader queue
-    (SimulatorNode, {"sensors.modes": [0, 1, 3, 0, 1, 2]}, "sensors"),
+    (SimulatorNode, {"sensors.modes": [0, 1, 3, 0, 1, 2]}, "sensors.modes"),
+    (SimulatorNode, {"plant.density": -1.0}, "plant.density"),
+    (IdentifierNode, {"sensors.names": ["theta", "strain_1"],
+                      "sensors.kinds": ["encoder", "strain"], "sensors.positions": [0.0, 1.5],
+                      "sensors.modes": [0, 0]}, "sensors.positions"),  # beyond L = 1 m
+    (IdentifierNode, {"sensors.names": ["theta", "strain_1"],
+                      "sensors.kinds": ["encoder", "strain"], "sensors.positions": [0.0]},
+     "sensors.positions"),  # not parallel to sensors.names
+    (IdentifierNode, {"window": 0.2}, "window"),  # < 0.2135 s, period of omega_2 = 29.4 rad/s
     (IdentifierNode, {"windoww": 1.0}, "windoww"),
     (IdentifierNode, {"buffer": 1.0}, "buffer"),
     (IdentifierNode, {"trigger": "sometimes"}, "trigger"),

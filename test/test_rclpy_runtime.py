@@ -1198,6 +1198,8 @@ def test_launch_starts_simulator_and_identifier(launch_description):
     sim = next(n for n in nodes if n.kwargs["executable"] == "simulator")
     rtf = sim.kwargs["parameters"][1]["real_time_factor"]
     assert rtf.value_type is float and perform(rtf.value, ctx) == "0"
+    # the simulator waits for the identifier started beside it, so no sample is missed
+    assert sim.kwargs["parameters"][1]["wait_for_subscribers"] == 1
 
 
 @pytest.mark.parametrize("namespace, prefix", [("", ""), ("arm1", "/arm1"), ("/arm1/", "/arm1"),

@@ -9,8 +9,6 @@ bags written in process from the simulator node's own samples.
 from __future__ import annotations
 
 import json
-import os
-import random
 import shutil
 import signal
 import subprocess
@@ -30,6 +28,19 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
+from processes import (  # noqa: E402
+    PARAMS_FULL,
+    ROOT,
+    ProcessGroup,
+    dds_env,
+    domain_in_this_process,
+    node_cmd,
+    random_domain,
+    record_cmd,
+    stop,
+    wait_until,
+)
+
 from payload_id import cli  # noqa: E402
 from payload_id.bag.reader import BagWarning  # noqa: E402
 from payload_id.bag.recorder import SUITE_TOPICS, resolve_suite_topics  # noqa: E402
@@ -41,8 +52,7 @@ from payload_id.nodes.samples import TOPIC_QOS, TOPIC_TYPES, StateSample  # noqa
 from payload_id.nodes.simulator import SimulatorNode  # noqa: E402
 from payload_id.ros import convert  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-PARAMS_FILE = ROOT / "msg_configs" / "paper_full_states.yaml"
+PARAMS_FILE = PARAMS_FULL
 TS = get_typestore(Stores.ROS2_HUMBLE)
 FAMILY = convert.rosbags_family(TS)
 JS = "sensor_msgs/msg/JointState"
@@ -50,23 +60,11 @@ SIM_SECONDS, CHANGE_AT = 12.0, 6.0
 LIVE_IDENTIFIER = {"identification.method": "modal"}  # also given to the live node with -p
 KILL_AT_NS = 5_000_000_000  # SIGKILL the second recorder at this simulation time
 RUN_DEADLINE_S = 75.0
-EXIT_TIMEOUT_S = 15.0
 
 
 # -- helpers -----------------------------------------------------------------------------------
 def _rel(a: float, b: float) -> float:
     return 0.0 if a == b else abs(a - b) / max(abs(a), abs(b))
-
-
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> int:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        return proc.wait(timeout=EXIT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=5)
-        pytest.fail(f"process {proc.args[:5]} did not stop within {EXIT_TIMEOUT_S} s of {sig}")
 
 
 def _anyreader(path: Path) -> dict[str, list]:
@@ -85,75 +83,50 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
     pytest.importorskip("cyclonedds", reason="cyclonedds is not importable")
     tmp = tmp_path_factory.mktemp("live")
-    domain = random.randint(100, 200)
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1",
-                "PYTHONPATH": str(ROOT) + os.pathsep + env.get("PYTHONPATH", ""),
-                "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
-    old_env = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "PAYLOAD_ID_DDS_LOOPBACK")}
-    os.environ.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1"})
-    py = sys.executable
-
-    def start(cmd: list[str], name: str) -> subprocess.Popen:
-        return subprocess.Popen(cmd, env=env, cwd=str(ROOT),
-                                stdout=(tmp / f"{name}.out").open("w"),
-                                stderr=(tmp / f"{name}.err").open("w"))
-
-    node = [py, "-m", "payload_id.ros.executables"]
+    env = dds_env(random_domain(100, 200))
     p_args = [f"{k}:={v}" for k, v in LIVE_IDENTIFIER.items()]
-    procs: dict[str, subprocess.Popen] = {}
     truth_stamps: list[int] = []  # simulation time seen on payload/truth [ns]
     monitor = None
     t_start = time.monotonic()
-    try:
-        procs["rec"] = start([py, "-m", "payload_id.cli", "record", str(tmp / "live"),
-                              "--loopback"], "rec")
-        procs["killed"] = start([py, "-m", "payload_id.cli", "record", str(tmp / "killed"),
-                                 "--loopback", "--version", "9"], "killed")
-        procs["ident"] = start(node + ["identifier", "--dds", "--loopback", "--ros-args",
-                                       "--params-file", str(PARAMS_FILE)]
-                               + [a for kv in p_args for a in ("-p", kv)], "ident")
-        procs["sim"] = start(node + [
-            "simulator", "--dds", "--loopback", "--ros-args", "--params-file", str(PARAMS_FILE),
-            "-p", "linear:=true", "-p", f"duration:={SIM_SECONDS}",
-            "-p", "real_time_factor:=5.0", "-p", f"payload.change_time:={CHANGE_AT}",
-            "-p", "noise_level:=0.05", "-p", "seed:=3",
-            "-p", "wait_for_subscribers:=3"], "sim")  # identifier + 2 recorders
-        monitor = DdsRuntime("test_monitor", loopback=True)
-        monitor.create_subscription("payload/truth", TOPIC_TYPES["payload/truth"],
-                                    lambda t: truth_stamps.append(t.stamp_ns))
-        deadline = time.monotonic() + RUN_DEADLINE_S
-        killed_at = None
-        while procs["sim"].poll() is None:
-            monitor.spin_once(0.05)
-            if killed_at is None and truth_stamps and truth_stamps[-1] >= KILL_AT_NS:
-                procs["killed"].send_signal(signal.SIGKILL)  # mid-run: the open chunk is lost
-                procs["killed"].wait(timeout=5)
-                killed_at = truth_stamps[-1]
-            for name in ("rec", "ident"):
-                assert procs[name].poll() is None, (tmp / f"{name}.err").read_text()
-            assert time.monotonic() < deadline, f"live run took > {RUN_DEADLINE_S} s"
-        sim_rc = procs["sim"].wait(timeout=5)
-        time.sleep(1.0)  # the last samples reach the identifier
-        ident_rc = _stop(procs["ident"], signal.SIGINT)
-        time.sleep(1.0)  # the final diagnostics reach the recorder
-        rec_rc = _stop(procs["rec"], signal.SIGINT)
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait(timeout=5)
-        if monitor is not None:
-            monitor.close()
-        for k, v in old_env.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with domain_in_this_process(env), ProcessGroup(env, tmp) as procs:
+        try:
+            procs.start("rec", record_cmd(tmp / "live"))
+            procs.start("killed", record_cmd(tmp / "killed", "--version", "9"))
+            procs.start("ident", node_cmd("identifier", [a for kv in p_args
+                                                         for a in ("-p", kv)], PARAMS_FILE))
+            procs.start("sim", node_cmd("simulator", [
+                "-p", "linear:=true", "-p", f"duration:={SIM_SECONDS}",
+                "-p", "real_time_factor:=5.0", "-p", f"payload.change_time:={CHANGE_AT}",
+                "-p", "noise_level:=0.05", "-p", "seed:=3",
+                "-p", "wait_for_subscribers:=3"], PARAMS_FILE))  # identifier + 2 recorders
+            monitor = DdsRuntime("test_monitor", loopback=True)
+            monitor.create_subscription("payload/truth", TOPIC_TYPES["payload/truth"],
+                                        lambda t: truth_stamps.append(t.stamp_ns))
+            killed_at = None
+
+            def spin() -> None:
+                nonlocal killed_at
+                monitor.spin_once(0.05)
+                if killed_at is None and truth_stamps and truth_stamps[-1] >= KILL_AT_NS:
+                    procs["killed"].send_signal(signal.SIGKILL)  # mid-run: open chunk lost
+                    procs["killed"].wait(timeout=5)
+                    killed_at = truth_stamps[-1]
+
+            wait_until(lambda: procs["sim"].poll() is not None, RUN_DEADLINE_S,
+                       "the simulator to finish", alive=[procs["rec"], procs["ident"]],
+                       spin=spin)
+            sim_rc = procs["sim"].wait(timeout=5)
+            time.sleep(1.0)  # the last samples reach the identifier
+            ident_rc = stop(procs["ident"], signal.SIGINT)
+            time.sleep(1.0)  # the final diagnostics reach the recorder
+            rec_rc = stop(procs["rec"], signal.SIGINT)
+        finally:
+            if monitor is not None:
+                monitor.close()
     return {"tmp": tmp, "bag": tmp / "live", "killed": tmp / "killed", "sim_rc": sim_rc,
             "ident_rc": ident_rc, "rec_rc": rec_rc, "killed_rc": procs["killed"].returncode,
             "env": env, "wall_s": time.monotonic() - t_start, "killed_at": killed_at,
-            "rec_out": (tmp / "rec.out").read_text(), "sim_err": (tmp / "sim.err").read_text()}
+            "rec_out": procs["rec"].out_text(), "sim_err": procs["sim"].err_text()}
 
 
 def test_live_round_trip_replay_equals_live_estimates(live: dict) -> None:
@@ -273,26 +246,13 @@ def test_sigkill_recorder_prefix_replays_with_warning(live: dict) -> None:
 
 
 def test_recorder_sigterm_without_publishers_finalizes_empty_bag(tmp_path: Path) -> None:
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(random.randint(100, 200)), "PAYLOAD_ID_DDS_LOOPBACK": "1",
-                "PYTHONPATH": str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")})
-    out = tmp_path / "rec.out"
-    proc = subprocess.Popen([sys.executable, "-m", "payload_id.cli", "record", str(tmp_path / "b"),
-                             "--namespace", "/arm", "--topics", "joint_states", "/diagnostics"],
-                            env=env, cwd=str(ROOT), stdout=out.open("w"),
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 30
-        while "recording" not in out.read_text():
-            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
-            assert time.monotonic() < deadline
-            time.sleep(0.1)
-        assert _stop(proc, signal.SIGTERM) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=5)
-    text = out.read_text()
+    with ProcessGroup(dds_env(random_domain(100, 200)), tmp_path / "logs") as procs:
+        proc = procs.start("rec", record_cmd(tmp_path / "b", "--namespace", "/arm",
+                                             "--topics", "joint_states", "/diagnostics"))
+        wait_until(lambda: "recording" in proc.out_text(), 30, "the recorder to start",
+                   alive=[proc], poll_s=0.1)
+        assert stop(proc, signal.SIGTERM) == 0
+    text = proc.out_text()
     assert "stopped (SIGTERM)" in text and "/arm/joint_states" in text, text
     info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())
     topics = {t["topic_metadata"]["name"]: t["message_count"]
@@ -323,7 +283,7 @@ def samples() -> dict:
     """The simulator's measurement samples and, fed in stamp order, the identifier's
     publications (the 'live' results) and windows."""
     p = load_params_file(find_msg_config("paper_full_states.yaml"), "simulator")
-    p.update({"linear": True, "duration": SHORT_S, "noise_level": 1e-3, "seed": 5})
+    p.update({"linear": True, "duration": SHORT_S, "noise_level": 0.0, "seed": 5})
     sim = SimulatorNode(p)
     meas = []
     while not sim.done:

@@ -38,7 +38,14 @@ LINK_TOPIC = "link_states"
 
 
 class SensorConfigError(ValueError):
-    """An invalid sensor configuration; the message names the channel and the problem."""
+    """An invalid sensor configuration; the message names the channel and the problem.
+
+    ``parameter``: the ROS parameter that holds the offending value (``sensors.positions``...).
+    """
+
+    def __init__(self, message: str, parameter: str = "sensors"):
+        super().__init__(message)
+        self.parameter = parameter
 
 
 @dataclass(frozen=True)
@@ -53,11 +60,14 @@ class SensorChannel:
 
     def __post_init__(self) -> None:
         if not self.name or not isinstance(self.name, str):
-            raise SensorConfigError(f"sensor channel name must be a non-empty string: {self!r}")
+            raise SensorConfigError(f"sensor channel name must be a non-empty string: {self!r}",
+                                    "sensors.names")
         if self.kind not in KINDS:
-            raise SensorConfigError(f"sensor '{self.name}': kind {self.kind!r} is not one of {KINDS}")
+            raise SensorConfigError(f"sensor '{self.name}': kind {self.kind!r} is not one of {KINDS}",
+                                    "sensors.kinds")
         if self.kind.startswith("modal") and self.mode < 1:
-            raise SensorConfigError(f"sensor '{self.name}': modal kinds need mode >= 1, got {self.mode}")
+            raise SensorConfigError(f"sensor '{self.name}': modal kinds need mode >= 1, got {self.mode}",
+                                    "sensors.modes")
 
     @property
     def unit(self) -> str:
@@ -89,7 +99,7 @@ class SensorSet:
         names = [c.name for c in self.channels]
         dup = {n for n in names if names.count(n) > 1}
         if dup:
-            raise SensorConfigError(f"duplicate sensor channel names: {sorted(dup)}")
+            raise SensorConfigError(f"duplicate sensor channel names: {sorted(dup)}", "sensors.names")
         slots = [c.message_slot for c in self.channels]
         dup_slots = {s for s in slots if slots.count(s) > 1}
         if dup_slots:
@@ -108,10 +118,12 @@ class SensorSet:
         for c in self.channels:
             if c.kind.startswith("modal") and c.mode > n:
                 raise SensorConfigError(
-                    f"sensor '{c.name}': mode {c.mode} exceeds the model's n_modes = {n}")
+                    f"sensor '{c.name}': mode {c.mode} exceeds the model's n_modes = {n}",
+                    "sensors.modes")
             if c.kind in ("strain", "deflection", "acceleration") and not 0.0 <= c.position <= L:
                 raise SensorConfigError(
-                    f"sensor '{c.name}': position {c.position} m is beyond the link [0, {L}] m")
+                    f"sensor '{c.name}': position {c.position} m is beyond the link [0, {L}] m",
+                    "sensors.positions")
 
     def output_matrices(self, model: ManipulatorModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Cd, Cv, Ca), each (m, N)."""
@@ -152,7 +164,8 @@ class SensorSet:
                            ("sensors.modes", modes)):
             if len(arr) != m:
                 raise SensorConfigError(
-                    f"{label} has {len(arr)} entries but sensors.names has {m}: they are parallel arrays")
+                    f"{label} has {len(arr)} entries but sensors.names has {m}: they are parallel arrays",
+                    label)
         return cls(tuple(SensorChannel(str(n), str(k), float(x), int(i))
                          for n, k, x, i in zip(names, kinds, positions, modes)))
 

@@ -24,6 +24,8 @@ from payload_id.model.sensors import JOINT_NAME, JOINT_TOPIC, SensorSet
 from payload_id.nodes.samples import StateSample
 
 _PLAN_CACHE_MAX = 16
+#: consecutive messages far (> max_gap) before the last paired stamp that mean a clock reset
+CLOCK_RESET_MESSAGES = 10
 
 
 @dataclass
@@ -33,8 +35,8 @@ class AlignmentCounters:
     received_joint / received_link: messages received on each topic.
     rejected: messages whose names, entry count or arrays do not match the configured sensors
         (discarded; their partner is then counted in ``unpaired`` and the hole in ``gaps``).
-    duplicates: messages whose stamp was already received on the same topic (the stamp is
-        excluded and the run restarts there).
+    duplicates: messages whose stamp was already received on the same topic. An identical copy
+        is ignored; a copy with different values excludes the stamp and restarts the run.
     out_of_order: messages stamped before the last paired stamp (discarded, run restarts).
     unpaired: messages dropped because their partner on the other topic never arrived (a later
         stamp was paired first, or they waited longer than ``max_gap``).
@@ -44,6 +46,10 @@ class AlignmentCounters:
     gaps: steps between consecutive paired stamps that are not one sample period.
     missing_samples: samples missing in those gaps (round(step / dt) - 1 each, >= 0).
     splits: times the contiguous run restarted (for any reason above).
+    clock_resets: times the publisher's clock jumped back (``CLOCK_RESET_MESSAGES`` messages in
+        a row stamped more than ``max_gap`` before the last paired stamp: a restarted simulator,
+        a looped bag): the pairing starts over on the new timeline instead of discarding
+        everything that follows as out of order.
     """
 
     received_joint: int = 0
@@ -57,6 +63,7 @@ class AlignmentCounters:
     gaps: int = 0
     missing_samples: int = 0
     splits: int = 0
+    clock_resets: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return {f.name: int(getattr(self, f.name)) for f in fields(self)}
@@ -111,7 +118,7 @@ class ChannelMap:
         """None if ``s`` fits the configuration, else the reason it is rejected."""
         if tuple(s.names) != self.joint_names:
             return (f"joint_states names {list(s.names)} do not match the configured "
-                    f"{list(self.joint_names)}")
+                    f"{list(self.joint_names)} (one joint, the hub)")
         if len(s.effort) != 1:
             return f"joint_states has {len(s.effort)} effort values for 1 name (the torque)"
         for fld in self.joint_fields:
@@ -126,7 +133,8 @@ class ChannelMap:
         if names != self.link_names and (len(names) != len(self.link_names)
                                           or frozenset(names) != self._link_set):
             return (f"link_states has {len(names)} entries {list(names)}; the configured "
-                    f"sensors expect {len(self.link_names)}: {list(self.link_names)}")
+                    f"sensors expect {len(self.link_names)}: {list(self.link_names)} (parameters "
+                    "sensors.names/kinds/modes/positions must match the publisher's)")
         for fld in self.link_fields:
             n = len(getattr(s, fld))
             if n != len(names):
@@ -193,21 +201,33 @@ class StampPairer:
     """Pairs ``joint_states`` and ``link_states`` by exact stamp and feeds a consumer in order.
 
     ``consume(stamp, joint, link, ok)`` is called once per completed stamp pair, in increasing
-    stamp order; ``ok`` is False for a stamp that was received twice on one topic (it must not
-    enter a window). ``split()`` is called when a duplicate or backwards stamp arrives after
-    its stamp was paired. Pending stamps wait at most ``horizon_ns`` (message time, against
-    the newest stamp seen) and at most ``max_pending`` of them are kept.
+    stamp order; ``ok`` is False for a stamp that was received twice on one topic with
+    different values (it must not enter a window). An identical second copy of a message (a
+    redelivery) is counted in ``duplicates`` and otherwise ignored. ``split()`` is called when a
+    differing duplicate or a backwards stamp arrives after its stamp was paired. Pending stamps
+    wait at most ``horizon_ns`` (message time, against the newest stamp seen) and at most
+    ``max_pending`` of them are kept.
+
+    Messages stamped more than ``horizon_ns`` before the last paired stamp are held back: when
+    ``CLOCK_RESET_MESSAGES`` of them arrive in a row, the publisher's clock jumped back (a
+    restarted simulator, a looped bag): the pending stamps are dropped (unpaired), ``reset()``
+    is called and the pairing starts over with the held messages (counted in
+    ``clock_resets``). When a message on the old timeline comes first, the held ones were stale
+    and are discarded as out of order, as is any message less late than ``horizon_ns``.
     """
 
     def __init__(self, counters: AlignmentCounters, horizon_ns: int, max_pending: int,
                  consume: Callable[[int, StateSample, StateSample, bool], None],
-                 split: Callable[[], None]):
+                 split: Callable[[], None], reset: Callable[[], None] | None = None):
         self.counters = counters
         self.horizon_ns = int(horizon_ns)
         self.max_pending = int(max_pending)
         self._consume = consume
         self._split = split
+        self._reset = reset
         self._pending: dict[int, list] = {}  # stamp -> [joint, link, ok]
+        self._behind: list[tuple[int, StateSample]] = []  # stamps far before last_paired
+        self._last_pair: tuple[StateSample | None, StateSample | None] = (None, None)
         self.last_paired: int | None = None
         self.newest: int | None = None
 
@@ -220,9 +240,30 @@ class StampPairer:
         c = self.counters
         s = int(sample.stamp_ns)
         last = self.last_paired
+        if last is not None and s < last - self.horizon_ns:
+            self._behind.append((slot, sample))
+            if len(self._behind) < CLOCK_RESET_MESSAGES:
+                return
+            behind, self._behind = self._behind, []
+            c.clock_resets += 1
+            self.drain()
+            self.last_paired = self.newest = None
+            if self._reset is not None:
+                self._reset()
+            else:
+                self._split()
+            for args in behind:
+                self.add(*args)
+            return
+        if self._behind:  # stale messages, not a new clock
+            c.out_of_order += len(self._behind)
+            self._behind = []
+            self._split()
         if last is not None and s <= last:
             if s == last:
                 c.duplicates += 1
+                if sample == self._last_pair[slot]:  # a second copy: harmless, ignored
+                    return
             else:
                 c.out_of_order += 1
             self._split()
@@ -238,12 +279,14 @@ class StampPairer:
             return
         if entry[slot] is not None:
             c.duplicates += 1
-            entry[2] = False
+            if sample != entry[slot]:  # two different values for one stamp: neither is trusted
+                entry[2] = False
             return
         entry[slot] = sample
         del self._pending[s]
         self._evict_before(s)
         self.last_paired = s
+        self._last_pair = (entry[0], entry[1])
         self._consume(s, entry[0], entry[1], entry[2])
 
     def _drop(self, stamp: int) -> None:

@@ -25,7 +25,8 @@ Triggers (``trigger``):
 A trigger whose window is not entirely inside the current clean run is a *dropped window*
 (counted, WARN diagnostic). Every identified window publishes ``/diagnostics``;
 ``payload/estimate`` and ``payload/covariance`` are published only when the Estimate's status is
-not ERROR (an ERROR estimate has no meaningful values); ``payload/eigenvalues`` whenever modes
+not ERROR (an ERROR estimate has no meaningful values), and for WARN only with ``publish_warn``
+(default true); ``payload/eigenvalues`` whenever modes
 were identified. Results are stamped with the window's last sample (window end). A rejected
 message publishes an ERROR diagnostic with the reason (the first one, then at most one per
 ``hop`` seconds of message time); :meth:`IdentifierNode.flush` publishes the final counters.
@@ -111,6 +112,15 @@ IDENTIFIER_OWN_PARAMETERS = [
                   "longest time [s] (message time) a sample waits for its partner on the other "
                   "topic before it is dropped as unpaired", 1e-6, 1e5),
     ParameterSpec("frame_id", "", "header.frame_id of the estimates"),
+    ParameterSpec("nominal_payload_mass", 100.0,
+                  "payload mass [kg] the window length is checked against (one period of the "
+                  "slowest flexible mode must fit in the window); not used to identify",
+                  0.0, 1e7),
+    ParameterSpec("nominal_payload_inertia", 200.0,
+                  "payload inertia [kg m^2] of that check; not used to identify", 0.0, 1e8),
+    ParameterSpec("publish_warn", True,
+                  "publish WARN estimates on payload/estimate too (their reasons are in "
+                  "/diagnostics); false: only OK estimates are published"),
     ParameterSpec("background", True,
                   "run identify() in a worker thread so samples keep being received meanwhile; "
                   "its results are published as soon as they are ready (next sample or the "
@@ -122,10 +132,13 @@ IDENTIFIER_OWN_PARAMETERS = [
 class IdentifierCounters(AlignmentCounters):
     """:class:`AlignmentCounters` plus what happened to the windows.
 
-    windows: identifications run. estimates: estimates published (status OK or WARN).
+    windows: identifications run. estimates: estimates published (status OK, or WARN with
+        ``publish_warn``).
     errors: windows whose status was ERROR. warnings: windows whose status was WARN.
     dropped_windows: triggers whose window was not entirely inside one clean run (and, at
         flush, windows whose identification did not finish within the timeout).
+    no_excitation: burst_end: stretches of ``buffer`` seconds with the torque at rest (each
+        publishes one WARN diagnostic ``no excitation``).
     """
 
     windows: int = 0
@@ -133,6 +146,7 @@ class IdentifierCounters(AlignmentCounters):
     errors: int = 0
     warnings: int = 0
     dropped_windows: int = 0
+    no_excitation: int = 0
 
 
 def _fmt(x: Any) -> str:
@@ -167,6 +181,14 @@ class IdentifierNode:
         if self.window_samples < 2:
             raise ParameterError("window", f"{p['window']} s is fewer than 2 samples at "
                                            f"{rate} Hz")
+        slowest = _slowest_period(self.config, p["nominal_payload_mass"],
+                                  p["nominal_payload_inertia"])
+        if p["window"] < slowest:
+            raise ParameterError("window", f"{p['window']} s is shorter than one period of the "
+                                           f"slowest flexible mode ({slowest:.4g} s with the "
+                                           f"nominal payload {p['nominal_payload_mass']:g} kg, "
+                                           f"{p['nominal_payload_inertia']:g} kg m^2): the "
+                                           "window cannot resolve that mode")
         self.hop_ns = max(1, int(round(p["hop"] * 1e9)))
         self.trigger: str = p["trigger"]
         self.threshold: float = p["burst_threshold"]
@@ -178,13 +200,15 @@ class IdentifierNode:
                                            f"hold window + burst_hold = "
                                            f"{self.window_samples + hold_samples + 1} samples")
         self.frame_id: str = p["frame_id"]
+        self.publish_warn: bool = p["publish_warn"]
         self.channels = ChannelMap(self.config.sensors, self.config.plant.working_point)
         self.counters = IdentifierCounters()
         self.buffer = RunBuffer(capacity, len(self.config.sensors))
         horizon_ns = int(round(p["max_gap"] * 1e9))
         max_pending = 2 * int(math.ceil(p["max_gap"] * rate)) + 64
+        self._horizon_ns = horizon_ns
         self.pairer = StampPairer(self.counters, horizon_ns, max_pending, self._consume,
-                                  self._split)
+                                  self._split, self._clock_reset)
         self.last_estimate: Estimate | None = None
         self.last_level: int | None = None
         self.last_rejection = ""
@@ -195,6 +219,8 @@ class IdentifierNode:
         self._in_burst = False
         self._last_active = -1
         self._last_active_stamp = 0
+        self._quiet_from: int | None = None  # burst_end: stamp since which no burst was seen
+        self._quiet_ns = max(int(round(p["buffer"] * 1e9)), 1)
         # hop state
         self._due: int | None = None
         self._reject_diag_stamp: int | None = None
@@ -273,6 +299,18 @@ class IdentifierNode:
             self._in_burst = False
             self._drop_window(self._last_stamp or 0, "the run was split during a burst")
 
+    def _clock_reset(self) -> None:
+        """The publisher's clock jumped back (restarted simulator, looped bag): new timeline."""
+        stamp = self._last_stamp or 0
+        self._split()
+        self._last_stamp = None
+        self._due = None
+        self._quiet_from = None
+        self._out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(
+            stamp, 1, f"clock jumped back by more than max_gap = {self._horizon_ns * 1e-9:g} s "
+            "(publisher restarted or bag looped): identification starts over on the new "
+            "timeline", [("status", "CLOCK_RESET")] + self._counter_values())))
+
     def _consume(self, stamp: int, joint: StateSample, link: StateSample, ok: bool) -> None:
         c = self.counters
         last = self._last_stamp
@@ -283,6 +321,8 @@ class IdentifierNode:
                 c.gaps += 1
                 c.missing_samples += max(0, int(round(step / self.dt_ns)) - 1)
                 self._split()
+                if step > self._horizon_ns:  # a long silence: a new hop schedule, not a
+                    self._due = None          # dropped window per missed hop
         if not ok:  # stamp received twice on one topic
             self._split()
             return
@@ -314,6 +354,15 @@ class IdentifierNode:
 
     def _burst(self, stamp: int, index: int, tau: float) -> None:
         active = abs(tau) > self.threshold
+        if active or self._quiet_from is None:
+            self._quiet_from = stamp
+        elif stamp - self._quiet_from >= self._quiet_ns:
+            self._quiet_from = stamp  # at most one such WARN per `buffer` seconds
+            self.counters.no_excitation += 1
+            self._out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(
+                stamp, 1, f"no excitation: |torque| has stayed at or below burst_threshold = "
+                f"{self.threshold:g} N m for {self._quiet_ns * 1e-9:g} s; nothing to identify",
+                [("status", "NO_EXCITATION")] + self._counter_values())))
         if not self._armed:
             self._armed = not active
             return
@@ -385,11 +434,12 @@ class IdentifierNode:
         c.warnings += level == 1
         self.last_estimate, self.last_level = est, level
         out = self._out
-        if est.status != ERROR:
+        if est.status == OK or (est.status == WARN and self.publish_warn):
             c.estimates += 1
             out.append(Publication(TOPIC_ESTIMATE, InertiaSample(
                 end, float(est.mass), float(est.inertia), self.frame_id)))
             cov = np.asarray(est.covariance, dtype=float)
+            cov = 0.5 * (cov + cov.T)  # exactly symmetric on the wire, whatever the LAPACK
             out.append(Publication(TOPIC_COVARIANCE, LabelledMatrix(
                 COVARIANCE_LABELS, COVARIANCE_LABELS, tuple(cov.ravel().tolist()))))
         if est.modes:
@@ -457,6 +507,16 @@ class IdentifierNode:
             seen.setdefault(k, v)
         return DiagnosticSample(max(0, int(stamp)), int(level), f"{self.NAME}: payload estimate",
                                 message, HARDWARE_ID, tuple(seen.items()))
+
+
+def _slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:
+    """Period [s] of the lowest flexible mode of the link carrying the payload (mass [kg],
+    inertia [kg m^2])."""
+    from payload_id.model.manipulator import ManipulatorModel
+
+    omega = ManipulatorModel(config.plant.with_payload(mass, inertia)).natural_frequencies
+    flexible = [w for w in omega if w > config.rigid_frequency]
+    return 2.0 * math.pi / min(flexible) if flexible else 0.0
 
 
 def _result(fut: Future, timeout: float | None = None) -> tuple[Estimate, float]:

@@ -40,14 +40,6 @@ class ParameterSpec:
     read_only: bool = False
 
     @property
-    def value_type(self) -> type:
-        if isinstance(self.default, list):
-            if self.list_type is not None:
-                return list
-            return list
-        return type(self.default)
-
-    @property
     def element_type(self) -> type | None:
         if isinstance(self.default, list):
             if self.list_type is not None:

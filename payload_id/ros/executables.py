@@ -120,6 +120,23 @@ def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
     return runtime, node
 
 
+def _check_sensor_sets(parsed: Any) -> None:
+    """A params file with both a ``simulator`` and an ``identifier`` section must give both the
+    same sensors: otherwise every link_states message would be rejected at run time."""
+    from payload_id.config import check_sensor_consistency, has_section
+    from payload_id.ros.args import ParamsFile
+
+    files = [s.path for s in parsed.parameter_sources if isinstance(s, ParamsFile)]
+    for name in ("simulator", "identifier"):
+        ns = parsed.namespace("", parsed.node_name(name))
+        if not any(has_section(f, name, ns) for f in files):
+            return
+    sim_ns = parsed.namespace("", parsed.node_name("simulator"))
+    ide_ns = parsed.namespace("", parsed.node_name("identifier"))
+    check_sensor_consistency(parsed.parameters("simulator", sim_ns),
+                             parsed.parameters("identifier", ide_ns))
+
+
 def _watch_parent(env_value: str | None) -> None:
     """``PAYLOAD_ID_PARENT_PID=<pid>`` (set by ``payload-id demo``): stop as on SIGTERM once
     that process is no longer our parent (it died without stopping us), so no node outlives
@@ -158,6 +175,7 @@ def _run(load_node_class: Callable[[], type], argv: Sequence[str] | None) -> int
         try:
             parsed = parse_ros_args(argv)
             opts = _parse_options(node_cls.NAME, parsed.app_args, node_cls.PARAMETERS)
+            _check_sensor_sets(parsed)
             runtime, node = _make_runtime(node_cls, argv, opts)
         except ParameterError as exc:
             return _error(str(exc))
@@ -180,6 +198,12 @@ def _run(load_node_class: Callable[[], type], argv: Sequence[str] | None) -> int
             runtime.log("info", f"stopped after {node.k} steps (t = {node.time_s:.6f} s)"
                                 + extra)
         else:
+            from payload_id.identification.pipeline import warm_up
+
+            # the first identify() in a process imports scipy code and builds the models
+            # (~1 s): pay it now, before subscribing, not on the first window
+            took = warm_up(node.config, dt=1.0 / node.rate)
+            runtime.log("debug", f"warm-up of method {node.config.method}: {took:.2f} s")
             host_identifier(runtime, node)
             c = node.counters
             runtime.log("info", f"stopped: {c.windows} window(s), {c.estimates} estimate(s), "
