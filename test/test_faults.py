@@ -286,17 +286,21 @@ def test_dead_channel_is_an_error_in_every_window(clean, tmp_path):
 
 
 @pytest.mark.parametrize("method", ["paper", "modal", "ml"])
-def test_saturated_channel_is_an_error(clean, method):
+def test_saturated_channel_is_an_error(clean, method, tmp_path):
     def clip(v):
         limit = 0.5 * np.max(np.abs(v))
         return np.clip(v, -limit, limit)
 
-    node, pubs = run_node(messages(_channel(clean, "eta_1", clip)),
-                          **{"identification.method": method})
+    msgs = messages(_channel(clean, "eta_1", clip))
+    node, pubs = run_node(msgs, **{"identification.method": method})
     c = node.counters
     assert (c.windows, c.errors, c.estimates) == (4, 4, 0) and published(pubs) == []
     errs = [d for d in diagnostics(pubs) if status_of(d) == "ERROR"]
     assert len(errs) == 4 and all("saturated (clipped) channel(s): eta_1" in d.message for d in errs)
+    if method == "paper":
+        _, res = replay_messages(msgs, tmp_path, "clipped")
+        assert [w.status for w in res.windows] == ["ERROR"] * 4 and res.estimates == []
+        assert all("saturated" in w.reasons[0] for w in res.windows)
 
 
 def test_quantised_encoder_is_not_saturation(clean):
@@ -322,6 +326,8 @@ def test_no_excitation(tmp_path):
     assert all("no excitation: the torque is zero" in d.message
                for d in diagnostics(pubs) if d.level == 2)
     assert published(pubs) == []
+    _, res = replay_messages(messages(quiet), tmp_path, "quiet")
+    assert res.windows == [] and res.counters["no_excitation"] == 1
 
 
 def _with_absolute_noise(steps, reference, level=0.05, seed=1):
@@ -342,7 +348,7 @@ def _with_absolute_noise(steps, reference, level=0.05, seed=1):
 
 
 @pytest.mark.parametrize("method", ["modal", "ml"])
-def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method):
+def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path):
     """The sensors' noise stays that of the nominal run (5 % of its RMS) while the torque is
     100x (uncertain: WARN) or 1000x (uninformative: ERROR, withheld) weaker."""
     reference = clean[:7000]
@@ -356,6 +362,11 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method):
         assert all("excitation too weak for the window" in d.message for d in est_diags)
         if level == 2:
             assert published(pubs) == []
+            _, res = replay_messages(messages(_with_absolute_noise(weak, reference)), tmp_path,
+                                     f"weak_{method}", **{"identification.method": method})
+            assert res.windows and res.estimates == []
+            assert all(w.status == "ERROR" and "excitation too weak" in "; ".join(w.reasons)
+                       for w in res.windows)
         else:
             assert len(published(pubs)) == len(est_diags)  # WARN estimates are published
             node, pubs = run_node(messages(_with_absolute_noise(weak, reference)),
