@@ -24,10 +24,11 @@ setup(
     python_requires=">=3.10",
     install_requires=["setuptools", "numpy>=1.21", "scipy>=1.8", "PyYAML>=5.4"],
     extras_require={
-        "dds": ["cyclonedds>=0.10.5"],
-        "bag": ["rosbags>=0.11", "mcap>=1.6", "zstandard"],
+        # threadpoolctl: one BLAS thread in node processes and replays (same bits everywhere)
+        "dds": ["cyclonedds>=0.10.5", "threadpoolctl>=3"],
+        "bag": ["rosbags>=0.11", "mcap>=1.6", "zstandard", "threadpoolctl>=3"],
         "plot": ["matplotlib>=3.5"],
-        "test": ["pytest>=7"],
+        "test": ["pytest>=7", "threadpoolctl>=3"],
         "bench": ["mdof>=0.0.23", "nfoursid>=1.0", "threadpoolctl>=3"],
     },
     zip_safe=True,
@@ -39,8 +40,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "simulator = payload_id.cli:simulator_main",
-            "identifier = payload_id.cli:identifier_main",
+            "simulator = payload_id.ros.executables:simulator_main",
+            "identifier = payload_id.ros.executables:identifier_main",
             "payload-id = payload_id.cli:main",
         ],
     },

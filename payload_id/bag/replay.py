@@ -430,6 +430,7 @@ def replay(bag_path: str | Path, params: Mapping[str, Any] | None = None, *,
     """
     from payload_id.nodes.identifier import IdentifierNode
     from payload_id.ros.args import normalize_namespace
+    from payload_id.threads import single_blas_thread
 
     if not isinstance(reorder_window, int) or reorder_window < 1:
         raise ValueError(f"reorder_window must be an integer >= 1, got {reorder_window!r}")
@@ -446,7 +447,8 @@ def replay(bag_path: str | Path, params: Mapping[str, Any] | None = None, *,
         # threshold (700 allocations) the cyclic GC rescans them all the time (~30 % of the
         # replay's CPU time). The messages create no reference cycles, so collect rarely.
         gc.set_threshold(max(threshold[0], _GC_THRESHOLD), *threshold[1:])
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, single_blas_thread():
+            # one BLAS thread, as the identifier executable: the live estimates' exact bits
             warnings.simplefilter("always", BagWarning)
             result = _replay_bag(node, bag_path, raw, joint, link, ns, reorder_window,
                                  typestore)

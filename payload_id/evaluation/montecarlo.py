@@ -34,7 +34,6 @@
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import multiprocessing
@@ -204,11 +203,9 @@ def _record(est, wall: float, cpu: float) -> dict[str, Any]:
 
 
 def _blas_one_thread():
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl is optional
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    from payload_id.threads import single_blas_thread
+
+    return single_blas_thread()
 
 
 def _run_job(job: tuple) -> tuple[int, int, dict[str, dict]]:

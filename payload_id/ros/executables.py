@@ -161,6 +161,9 @@ def _watch_parent(env_value: str | None) -> None:
 
 def _run(load_node_class: Callable[[], type], argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    from payload_id.threads import limit_process_blas
+
+    limit_process_blas()  # one BLAS thread: the same bits as a replay, no oversubscription
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for s in old:
         signal.signal(s, _on_signal)

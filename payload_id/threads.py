@@ -1,0 +1,53 @@
+"""BLAS threads of the identification: one, so every process computes the same bits.
+
+The identification's matrices are small (a few thousand rows, tens of columns): one BLAS
+thread is as fast as several on a 2-core machine shared with the DDS threads, and a
+multi-threaded BLAS may split a product differently from one call site to another, which
+changes the last digits of an estimate (measured with numpy 1.26 / OpenBLAS 0.3.23: a
+replay differed from the live identifier by 3e-7 relative). With one thread a replay gives
+exactly what the live identifier published.
+
+Environment variables only act before numpy is imported, so a running process is limited
+with threadpoolctl (installed with the ``dds``, ``bag`` and ``test`` extras); without it
+these functions leave BLAS as it is.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from typing import Any
+
+BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+_process_limit: Any = None
+
+
+def single_blas_thread() -> contextlib.AbstractContextManager:
+    """A context in which BLAS runs one thread (a no-op without threadpoolctl)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is optional
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def limit_process_blas() -> bool:
+    """Limit BLAS to one thread for the rest of this process (a node executable); returns
+    False when that could not be done (numpy already imported and no threadpoolctl). A
+    thread count the user set in the environment is respected."""
+    global _process_limit
+    if any(os.environ.get(k) for k in BLAS_ENV):
+        return True
+    if "numpy" not in sys.modules:
+        for k in BLAS_ENV:
+            os.environ[k] = "1"
+        return True
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is optional
+        return False
+    _process_limit = threadpool_limits(limits=1, user_api="blas")  # kept for the process
+    return True
+
+
+__all__ = ["BLAS_ENV", "limit_process_blas", "single_blas_thread"]
