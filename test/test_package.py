@@ -1,0 +1,58 @@
+"""Package-wide rules: the science core imports no ROS/DDS/bag code, the sources are Python 3.10
+syntax, the ROS 2 and pip package metadata agree."""
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SCIENCE = ("model", "simulation", "identification", "evaluation")
+#: modules the science core must not import (transport, ROS, bags)
+FORBIDDEN = ("rclpy", "cyclonedds", "rosbags", "mcap", "launch", "launch_ros",
+             "payload_id.ros", "payload_id.nodes", "payload_id.bag")
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.append((node.lineno, node.module))
+    return out
+
+
+def test_science_core_imports_no_ros_dds_or_bag_code():
+    found = []
+    for pkg in SCIENCE:
+        for path in sorted((ROOT / "payload_id" / pkg).rglob("*.py")):
+            for line, name in _imports(path):
+                if any(name == f or name.startswith(f + ".") for f in FORBIDDEN):
+                    found.append(f"{path.relative_to(ROOT)}:{line} imports {name}")
+    assert found == []
+
+
+def test_sources_are_python_3_10_syntax():
+    bad = []
+    for path in sorted(ROOT.glob("**/*.py")):
+        if any(part.startswith(".") or part in ("build", "install", "log") for part in
+               path.relative_to(ROOT).parts):
+            continue
+        try:
+            ast.parse(path.read_text(), str(path), feature_version=(3, 10))
+        except SyntaxError as exc:
+            bad.append(f"{path.relative_to(ROOT)}: {exc}")
+    assert bad == []
+
+
+def test_package_xml_and_setup_py_agree():
+    xml = (ROOT / "package.xml").read_text()
+    setup = (ROOT / "setup.py").read_text()
+    version = re.search(r"<version>([^<]+)</version>", xml).group(1)
+    assert f'version="{version}"' in setup
+    assert "<build_type>ament_python</build_type>" in xml
+    assert re.search(r"<name>payload_id</name>", xml)
+    assert re.search(r"package_name = ['\"]payload_id['\"]", setup)
+    for script in ("simulator", "identifier", "payload-id"):
+        assert f'"{script} = ' in setup
