@@ -464,3 +464,86 @@ def test_soak_script_smoke(tmp_path):
     r = doc["rss"]["identifier"]
     print(f"\nsoak smoke: identifier RSS launch {r['launch_mb']:.1f} MB, after the first window "
           f"{r['start_mb']:.1f} MB, end {r['end_mb']:.1f} MB")
+
+
+# -- sample faults over the wire -----------------------------------------------------------------
+def test_faults_injected_over_dds_reach_the_diagnostics(tmp_path):
+    """A test-side publisher sends the simulator's 12 s run with faults in it, as CDR over
+    DDS, to a real identifier process: NaN in the 2nd burst, 100 link_states with one entry
+    (of two) in the 3rd burst, and an identical copy of every 7th link_states message. The
+    identifier's /diagnostics must count each fault exactly, drop those windows and publish
+    the clean one (window ending at 1.8 s) exact; the flow control (payload/progress) paces
+    the publisher so that no sample is overwritten unread."""
+    import dataclasses
+
+    from payload_id.nodes.samples import (
+        CONTROL_TOPIC_QOS,
+        CONTROL_TOPIC_TYPES,
+        TOPIC_JOINT_STATES,
+        TOPIC_LINK_STATES,
+        TOPIC_PROGRESS,
+        StateSample,
+    )
+    from payload_id.nodes.simulator import SimulatorNode
+
+    sim = SimulatorNode({"linear": True, "duration": 12.0})
+    steps = []
+    while not sim.done:
+        pubs = {p.topic: p.sample for p in sim.step()}
+        steps.append((pubs[TOPIC_JOINT_STATES], pubs[TOPIC_LINK_STATES]))
+    msgs, copies = [], 0
+    for k, (joint, link) in enumerate(steps):
+        if 6000 <= k < 6050:
+            link = dataclasses.replace(link, position=(math.nan,) + link.position[1:])
+        if 10500 <= k < 10600:
+            link = StateSample(link.stamp_ns, link.names[:1], link.position[:1],
+                               link.velocity[:1])
+        msgs += [(TOPIC_JOINT_STATES, joint), (TOPIC_LINK_STATES, link)]
+        if k % 7 == 3:
+            msgs.append((TOPIC_LINK_STATES, link))
+            copies += 1
+
+    domain = random_domain(201, 230)
+    env = dds_env(domain)
+    mon = Monitor(domain)
+    progress: list[int] = []
+    try:
+        rt = mon.rt
+        rt.create_subscription(TOPIC_PROGRESS, CONTROL_TOPIC_TYPES[TOPIC_PROGRESS],
+                               lambda h: progress.append(h.stamp_ns),
+                               qos=CONTROL_TOPIC_QOS[TOPIC_PROGRESS])
+        pubs = {t: rt.create_publisher(t, TOPIC_TYPES[t])
+                for t in (TOPIC_JOINT_STATES, TOPIC_LINK_STATES)}
+        with ProcessGroup(env, tmp_path) as procs:
+            ident = procs.start("ident", node_cmd("identifier", ["-p", "trigger:=burst_end"]))
+            wait_until(lambda: all(p.matched_subscriptions() >= 1 for p in pubs.values()),
+                       60.0, "the identifier's subscriptions", alive=[ident], spin=mon.spin)
+            for i, (topic, sample) in enumerate(msgs):
+                pubs[topic].publish(sample)
+                if i % 200 == 199:  # at most ~400 stamps ahead of what it consumed
+                    ahead = sample.stamp_ns - 400 * 1_000_000
+                    wait_until(lambda a=ahead: progress and progress[-1] >= a, 60.0,
+                               "the identifier's progress", alive=[ident], spin=mon.spin)
+            last = msgs[-1][1].stamp_ns
+            wait_until(lambda: progress and progress[-1] > last, 60.0, "the last sample",
+                       alive=[ident], spin=mon.spin)
+            mon.spin_for(1.0)  # the windows identified in the background
+            assert stop(ident, signal.SIGINT) == 0, ident.err_text()
+            final = mon.wait_final(1)
+    finally:
+        mon.close()
+    counts = {k: int(final[k]) for k in ("received_joint", "received_link", "paired",
+                                          "nonfinite", "rejected", "duplicates", "unpaired",
+                                          "windows", "estimates", "dropped_windows")}
+    bad_copies = sum(1 for k in range(10500, 10600) if k % 7 == 3)  # copies of rejected ones
+    assert counts == {"received_joint": 12000, "received_link": 12000 + copies,
+                      "paired": 12000 - 100 - 50, "nonfinite": 50, "rejected": 100 + bad_copies,
+                      "duplicates": copies - bad_copies, "unpaired": 100, "windows": 1,
+                      "estimates": 1, "dropped_windows": 2}, counts
+    assert [e.stamp_ns for e in mon.estimates] == [1_800_000_000]
+    est = mon.estimates[0]
+    assert abs(est.mass / MASS - 1) < 1e-6 and abs(est.izz / INERTIA - 1) < 1e-6
+    statuses = [dict(d.values).get("status") for d in mon.diags]
+    assert statuses.count("DROPPED") == 2 and "REJECTED" in statuses
+    rejected = [d for d in mon.diags if dict(d.values).get("status") == "REJECTED"]
+    assert rejected[0].level == 2 and "link_states has 1 entries" in rejected[0].message

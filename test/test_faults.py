@@ -131,10 +131,14 @@ def test_nan_and_inf_bursts_drop_their_windows_only(clean, tmp_path):
             link = dataclasses.replace(link, position=(math.nan,) + link.position[1:])
         if 11200 <= k < 11210:  # inf torque during the 3rd burst
             joint = dataclasses.replace(joint, effort=(math.inf,))
+        if k == 6010:  # a redelivered copy of a NaN message, before its partner: still a copy
+            msgs += [(LINK, link), (LINK, link), (JOINT, joint)]
+            continue
         msgs += [(JOINT, joint), (LINK, link)]
     node, pubs = run_node(msgs)
     c = node.counters
     assert (c.nonfinite, c.paired, c.dropped_windows, c.windows) == (60, 19940, 2, 2)
+    assert c.duplicates == 1
     est = published(pubs)
     assert ends(est) == [1.8, 16.8] and all(exact(e) for e in est)
     dropped = [d for d in diagnostics(pubs) if status_of(d) == "DROPPED"]

@@ -262,7 +262,7 @@ class StampPairer:
         if last is not None and s <= last:
             if s == last:
                 c.duplicates += 1
-                if sample == self._last_pair[slot]:  # a second copy: harmless, ignored
+                if _same(sample, self._last_pair[slot]):  # a second copy: ignored
                     return
             else:
                 c.out_of_order += 1
@@ -279,7 +279,7 @@ class StampPairer:
             return
         if entry[slot] is not None:
             c.duplicates += 1
-            if sample != entry[slot]:  # two different values for one stamp: neither is trusted
+            if not _same(sample, entry[slot]):  # two values for one stamp: neither trusted
                 entry[2] = False
             return
         entry[slot] = sample
@@ -316,6 +316,12 @@ class StampPairer:
         for s in list(self._pending):
             self._drop(s)
         return n
+
+
+def _same(a: StateSample | None, b: StateSample | None) -> bool:
+    """True if two messages are copies of each other (NaN equal to NaN: a redelivered message
+    with a NaN in it is still a copy)."""
+    return a == b or (a is not None and b is not None and repr(a) == repr(b))
 
 
 def finite(tau: float, values: list[float]) -> bool:
