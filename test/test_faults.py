@@ -504,11 +504,14 @@ def test_simulator_and_identifier_sensor_sets_that_differ_refuse_to_start(tmp_pa
         "      names: [theta, theta_dot, strain_1]\n      kinds: [encoder, gyro, strain]\n"
         "      positions: [0.0, 0.0, 0.1]\n      modes: [0, 0, 0]\n")
     for role in ("simulator", "identifier"):
-        r = subprocess.run([sys.executable, "-m", "payload_id.ros.executables", role, "--dds",
-                            "--loopback", "--ros-args", "--params-file", str(params)],
-                           capture_output=True, text=True, timeout=60, cwd=ROOT)
-        assert r.returncode == 2, (role, r.stderr)
-        assert "parameter 'sensors.names'" in r.stderr and "strain_1" in r.stderr
+        # as `ros2 run`, and as `ros2 launch` starts it (node name remapped, in a namespace)
+        for extra in ([], ["-r", f"__node:={role}", "-r", "__ns:=/arm1"]):
+            r = subprocess.run([sys.executable, "-m", "payload_id.ros.executables", role,
+                                "--dds", "--loopback", "--ros-args", *extra, "--params-file",
+                                str(params)],
+                               capture_output=True, text=True, timeout=60, cwd=ROOT)
+            assert r.returncode == 2, (role, extra, r.stderr)
+            assert "parameter 'sensors.names'" in r.stderr and "strain_1" in r.stderr
     # the same file with matching sections (the shipped one) passes the check
     from payload_id.config import check_sensor_consistency, find_msg_config, load_params_file
 

@@ -120,21 +120,25 @@ def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
     return runtime, node
 
 
-def _check_sensor_sets(parsed: Any) -> None:
+def _check_sensor_sets(parsed: Any, own: str) -> None:
     """A params file with both a ``simulator`` and an ``identifier`` section must give both the
-    same sensors: otherwise every link_states message would be rejected at run time."""
+    same sensors: otherwise every link_states message would be rejected at run time.
+
+    ``own``: this executable's built-in node name; its name and namespace on the command line
+    (``-r __node:=``, ``-r __ns:=``) apply to it, the other node is looked up by its built-in
+    name in the same namespace."""
     from payload_id.config import check_sensor_consistency, has_section
     from payload_id.ros.args import ParamsFile
 
     files = [s.path for s in parsed.parameter_sources if isinstance(s, ParamsFile)]
-    for name in ("simulator", "identifier"):
-        ns = parsed.namespace("", parsed.node_name(name))
-        if not any(has_section(f, name, ns) for f in files):
-            return
-    sim_ns = parsed.namespace("", parsed.node_name("simulator"))
-    ide_ns = parsed.namespace("", parsed.node_name("identifier"))
-    check_sensor_consistency(parsed.parameters("simulator", sim_ns),
-                             parsed.parameters("identifier", ide_ns))
+    me = parsed.node_name(own)
+    ns = parsed.namespace("", me)
+    names = {own: me, ("identifier" if own == "simulator" else "simulator"):
+             ("identifier" if own == "simulator" else "simulator")}
+    if not all(any(has_section(f, n, ns) for f in files) for n in names.values()):
+        return
+    check_sensor_consistency(parsed.parameters(names["simulator"], ns),
+                             parsed.parameters(names["identifier"], ns))
 
 
 def _watch_parent(env_value: str | None) -> None:
@@ -178,7 +182,7 @@ def _run(load_node_class: Callable[[], type], argv: Sequence[str] | None) -> int
         try:
             parsed = parse_ros_args(argv)
             opts = _parse_options(node_cls.NAME, parsed.app_args, node_cls.PARAMETERS)
-            _check_sensor_sets(parsed)
+            _check_sensor_sets(parsed, node_cls.NAME)
             runtime, node = _make_runtime(node_cls, argv, opts)
         except ParameterError as exc:
             return _error(str(exc))
