@@ -119,6 +119,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import scipy.signal
 
+from payload_id.identification.estimate import inverse_information
 from payload_id.model.manipulator import ManipulatorModel
 from payload_id.model.sensors import SensorSet
 
@@ -433,7 +434,7 @@ def _residual_cov(x2: np.ndarray, d1: np.ndarray, w: np.ndarray, col: np.ndarray
     dof = max(x2.shape[0] - 2 - n_nuisance, 1)
     s2 = float(r @ r) / dof
     try:
-        cov_s = s2 * np.linalg.inv(x2.T @ x2)
+        cov_s = s2 * inverse_information(x2.T @ x2)
     except np.linalg.LinAlgError:
         cov_s = np.full((2, 2), np.nan)
     return cov_s * np.outer(col, col), math.sqrt(float(np.mean(r * r)))

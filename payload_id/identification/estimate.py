@@ -15,6 +15,15 @@ _LEVEL = {OK: 0, WARN: 1, ERROR: 2}
 UNINFORMATIVE_RELATIVE_SD = 1.0
 
 
+def inverse_information(information: np.ndarray) -> np.ndarray:
+    """``inv(information)`` made exactly symmetric: the covariance of a least-squares or ML
+    estimate from its (Fisher) information ``J^T J``. ``np.linalg.inv`` of a symmetric matrix
+    is symmetric only to round-off (one ulp with numpy 1.26's OpenBLAS); a covariance must be
+    symmetric bit for bit (it is published as a matrix). Raises ``LinAlgError`` like inv."""
+    cov = np.linalg.inv(information)
+    return 0.5 * (cov + cov.T)
+
+
 class IdentificationError(ValueError):
     """A window that cannot be identified at all because of its structure (wrong shapes,
     channel names that do not match the configuration); data-quality problems are reported as a

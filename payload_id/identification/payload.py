@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from payload_id.identification.estimate import inverse_information
 from payload_id.model.manipulator import ManipulatorModel
 
 
@@ -56,9 +57,7 @@ def solve_payload(xi: np.ndarray, delta: np.ndarray) -> PayloadFit:
     s2 = float(resid @ resid) / dof
     cond = float(sv[0] / sv[-1]) if len(sv) == 2 and sv[-1] > 0 else float("inf")
     if rank == 2:
-        cov_s = s2 * np.linalg.inv(xs.T @ xs)
-        cov = cov_s / np.outer(scale, scale)
-        cov = 0.5 * (cov + cov.T)  # inv() of a symmetric matrix is symmetric only to round-off
+        cov = s2 * inverse_information(xs.T @ xs) / np.outer(scale, scale)
     else:
         cov = np.full((2, 2), np.inf)
     return PayloadFit(float(w[0]), float(w[1]), cov, cond, xi.shape[0],

@@ -48,6 +48,7 @@ import scipy.linalg
 import scipy.signal
 import scipy.stats
 
+from payload_id.identification.estimate import inverse_information
 from payload_id.model.manipulator import ManipulatorModel
 from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
@@ -425,7 +426,7 @@ def fit_output_error(model: OutputErrorModel, u: np.ndarray, y: np.ndarray, thet
     jac = jacobian(theta, w, rel_step=1e-4)
     fim = jac.T @ jac
     try:
-        cov = np.linalg.inv(fim)
+        cov = inverse_information(fim)
         if not np.all(np.isfinite(cov)) or np.any(np.diag(cov) <= 0):
             raise np.linalg.LinAlgError
     except np.linalg.LinAlgError:

@@ -64,6 +64,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
+from payload_id.identification.estimate import inverse_information
 from payload_id.identification.refine import OutputErrorModel, _lfilter
 
 
@@ -662,7 +663,7 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         notes.append(f"modal stage: the payload did not settle in {max_passes} passes")
     jac = _central_jacobian(fun, theta)
     try:
-        cov = np.linalg.inv(jac.T @ jac)
+        cov = inverse_information(jac.T @ jac)
     except np.linalg.LinAlgError:
         cov = np.full((2, 2), np.inf)
     res_vec, amps, _ = _md_residual(pred, red, w, theta, None)

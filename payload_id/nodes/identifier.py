@@ -439,7 +439,6 @@ class IdentifierNode:
             out.append(Publication(TOPIC_ESTIMATE, InertiaSample(
                 end, float(est.mass), float(est.inertia), self.frame_id)))
             cov = np.asarray(est.covariance, dtype=float)
-            cov = 0.5 * (cov + cov.T)  # exactly symmetric on the wire, whatever the LAPACK
             out.append(Publication(TOPIC_COVARIANCE, LabelledMatrix(
                 COVARIANCE_LABELS, COVARIANCE_LABELS, tuple(cov.ravel().tolist()))))
         if est.modes:
