@@ -45,61 +45,30 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from payload_id.ros.processes import (  # noqa: E402 - after the path line
+    cpu_seconds,
+    node_command,
+    node_env,
+    rss_kb,
+    stop_process,
+)
+
 PARAMS_FILE = ROOT / "msg_configs" / "paper_full_states.yaml"
-LOOPBACK_XML = ROOT / "payload_id" / "ros" / "dds" / "cyclonedds-loopback.xml"
 MASS, INERTIA = 100.0, 200.0  # the params file's payload (constant in the soak)
 BURST_PERIOD_S, WINDOW_S, HOLD_S = 5.0, 1.8, 0.05
 RATE_HZ = 1000.0
 STOP_TIMEOUT_S = 20.0
 
 
-def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1",
-                "CYCLONEDDS_URI": LOOPBACK_XML.as_uri(),
-                "PYTHONPATH": str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                           if env.get("PYTHONPATH") else ""),
-                "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
-    return env
-
-
 def _start(role: str, ros_args: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "payload_id.ros.executables", role, "--dds", "--loopback",
-           "--ros-args", "--params-file", str(PARAMS_FILE), *ros_args, "--log-level", "info"]
+    cmd = node_command(role, PARAMS_FILE, [*ros_args, "--log-level", "info"])
     with log.open("w") as fh:
         return subprocess.Popen(cmd, env=env, cwd=str(ROOT), stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=fh)
 
 
 def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> int | None:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        return proc.wait(timeout=STOP_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=5)
-        return None
-
-
-def rss_kb(pid: int) -> int | None:
-    """VmRSS [kB] of a process, None if it is gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
-def cpu_s(pid: int) -> float | None:
-    """utime + stime [s] of a process (all threads)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        return None
+    return stop_process(proc, sig, STOP_TIMEOUT_S)
 
 
 def _slope_mb_per_min(points: list[tuple[float, float]]) -> float | None:
@@ -153,7 +122,7 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
     from payload_id.ros.dds.runtime import DdsRuntime
 
     domain = args.domain if args.domain is not None else random.randint(201, 230)
-    env = _env(domain)
+    env = node_env(domain)
     os.environ.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1"})
     work = Path(args.work) if args.work else Path(os.environ.get("TMPDIR", "/tmp")) / (
         f"payload_id_soak_{os.getpid()}")
@@ -211,8 +180,8 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
                 series.append({"t_s": now - t_sim,
                                "identifier_kb": rss_kb(procs["identifier"].pid),
                                "simulator_kb": rss_kb(procs["simulator"].pid),
-                               "identifier_cpu_s": cpu_s(procs["identifier"].pid),
-                               "simulator_cpu_s": cpu_s(procs["simulator"].pid),
+                               "identifier_cpu_s": cpu_seconds(procs["identifier"].pid),
+                               "simulator_cpu_s": cpu_seconds(procs["simulator"].pid),
                                "estimates": len(estimates)})
                 next_sample += args.interval
             if first_estimate_t is None and estimates:
@@ -227,7 +196,7 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
         result["simulator_rc"] = _stop(procs["simulator"])
         series.append({"t_s": time.monotonic() - t_sim,
                        "identifier_kb": rss_kb(procs["identifier"].pid), "simulator_kb": None,
-                       "identifier_cpu_s": cpu_s(procs["identifier"].pid),
+                       "identifier_cpu_s": cpu_seconds(procs["identifier"].pid),
                        "simulator_cpu_s": None, "estimates": len(estimates)})
         t_end = time.monotonic() + 1.5  # the last samples and the last window
         while time.monotonic() < t_end:

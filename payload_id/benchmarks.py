@@ -46,7 +46,6 @@ import os
 import platform
 import random
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -58,6 +57,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
+from payload_id.ros.processes import cpu_seconds, node_command, node_env, stop_process
 
 #: Truth of the benchmark windows (the paper's payload, Table 1).
 TRUE_MASS, TRUE_INERTIA = 100.0, 200.0
@@ -889,16 +890,6 @@ def bench_step_costs(plan: Plan, log: _Log) -> dict[str, Any]:
     return out
 
 
-def _proc_cpu_s(pid: int) -> float | None:
-    """utime + stime [s] of a process (all its threads) from /proc/<pid>/stat."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    fields = text.rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 _LOG_STAMP = re.compile(r"^\[(\w+)\] \[(\d+(?:\.\d+)?)\] \[[^\]]*\]: (.*)$")
 
 
@@ -914,37 +905,11 @@ def _log_events(path: Path) -> list[tuple[float, str]]:
     return out
 
 
-def _dds_env(domain: int, blas: int) -> dict[str, str]:
-    import payload_id
-
-    env = dict(os.environ)
-    src = str(Path(payload_id.__file__).resolve().parent.parent)
-    env.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1",
-                "PYTHONPATH": src + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")})
-    if blas > 0:
-        env.update({"OPENBLAS_NUM_THREADS": str(blas), "OMP_NUM_THREADS": str(blas)})
-    return env
-
-
 def _start_node(role: str, ros_args: list[str], env: dict[str, str], log_path: Path
                 ) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "payload_id.ros.executables", role, "--dds", "--loopback",
-           "--ros-args", "--params-file", str(_params_file()), *ros_args]
     with log_path.open("w") as fh:
-        return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=fh,
-                                stdin=subprocess.DEVNULL)
-
-
-def _stop_proc(proc: subprocess.Popen, timeout: float = 15.0) -> int | None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=5)
-        return None
+        return subprocess.Popen(node_command(role, _params_file(), ros_args), env=env,
+                                stdout=subprocess.DEVNULL, stderr=fh, stdin=subprocess.DEVNULL)
 
 
 _HOLD_S = 0.05  # burst_hold [s of message time] of the shipped configuration
@@ -984,7 +949,7 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
     from payload_id.nodes.samples import TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE, TOPIC_TYPES
     from payload_id.ros.dds.runtime import DdsRuntime
 
-    env = _dds_env(domain, blas)
+    env = node_env(domain, blas_threads=blas)
     workdir.mkdir(parents=True, exist_ok=True)
     id_log, sim_log = workdir / f"identifier_rtf{rtf:g}.log", workdir / f"simulator_rtf{rtf:g}.log"
     estimates: list[tuple[float, int, float, float]] = []
@@ -1009,17 +974,17 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
         hist: list[tuple[float, float]] = []
         while time.monotonic() - t_launch < 40:
             monitor.spin_once(0.1)
-            cpu = _proc_cpu_s(ident.pid)
+            cpu = cpu_seconds(ident.pid)
             if ident.poll() is not None or cpu is None:
                 raise RuntimeError(f"identifier exited early: {id_log.read_text()[-2000:]}")
             hist.append((time.monotonic(), cpu))
             old = [h for h in hist if h[0] <= hist[-1][0] - 1.0]
             if time.monotonic() - t_launch > 1.5 and old and hist[-1][1] - old[-1][1] <= 0.02:
                 break
-        c0, w0 = _proc_cpu_s(ident.pid), time.monotonic()
+        c0, w0 = cpu_seconds(ident.pid), time.monotonic()
         while time.monotonic() - w0 < 1.0:
             monitor.spin_once(0.1)
-        c1, w1 = _proc_cpu_s(ident.pid), time.monotonic()
+        c1, w1 = cpu_seconds(ident.pid), time.monotonic()
         result["identifier_idle_share"] = (c1 - c0) / (w1 - w0)
         sim = _start_node("simulator", [
             "-p", "linear:=true", "-p", f"duration:={float(duration)}",
@@ -1030,15 +995,15 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
         limit = time.monotonic() + 40 + (duration / rtf if rtf > 0 else 120)
         while sim.poll() is None and time.monotonic() < limit:
             monitor.spin_once(0.02)
-            series.append((time.time(), _proc_cpu_s(ident.pid), _proc_cpu_s(sim.pid)))
+            series.append((time.time(), cpu_seconds(ident.pid), cpu_seconds(sim.pid)))
         if sim.poll() is None:
             result["notes"] = ["the simulator did not finish in time; stopped"]
-        _stop_proc(sim)
+        stop_process(sim)
         t_end = time.monotonic() + 1.0
         while time.monotonic() < t_end:  # the last samples and the last window
             monitor.spin_once(0.02)
-            series.append((time.time(), _proc_cpu_s(ident.pid), None))
-        _stop_proc(ident)
+            series.append((time.time(), cpu_seconds(ident.pid), None))
+        stop_process(ident)
         t_end = time.monotonic() + 10.0
         while time.monotonic() < t_end and not any(
                 dict(d.values).get("final") == "true" for _, d in diags):

@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from payload_id.ros.processes import node_command, node_env, param_args, stop_process
+
 __all__ = ["DemoResult", "default_method", "register", "run_demo"]
 
 #: Stop a child this long after SIGINT before it is killed [s].
@@ -190,46 +192,18 @@ def _pm(v: float, sd: float, width: int = 9) -> str:
 
 
 def _child_env(domain_id: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.pop("CYCLONEDDS_URI", None)
-    env.update({
-        "ROS_DOMAIN_ID": str(domain_id),
-        "PAYLOAD_ID_DDS_LOOPBACK": "1",
-        "PAYLOAD_ID_PARENT_PID": str(os.getpid()),
-        "PYTHONPATH": str(_PACKAGE_ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                            if env.get("PYTHONPATH") else ""),
-        "PYTHONUNBUFFERED": "1",
-        # two nodes share this machine's cores: one BLAS thread each
-        "OMP_NUM_THREADS": env.get("OMP_NUM_THREADS", "1"),
-        "OPENBLAS_NUM_THREADS": env.get("OPENBLAS_NUM_THREADS", "1"),
-        "MKL_NUM_THREADS": env.get("MKL_NUM_THREADS", "1"),
-    })
-    return env
+    # two nodes share this machine's cores: one BLAS thread each (node_env)
+    return node_env(domain_id, extra={"PAYLOAD_ID_PARENT_PID": str(os.getpid()),
+                                      "PYTHONUNBUFFERED": "1"})
 
 
 def _node_command(role: str, params_file: Path, params: dict[str, Any]) -> list[str]:
-    cmd = [sys.executable, "-m", "payload_id.ros.executables", role, "--dds", "--loopback",
-           "--ros-args", "--params-file", str(params_file), "--log-level", "info"]
-    for name, value in params.items():
-        text = ("true" if value else "false") if isinstance(value, bool) else repr(value) \
-            if isinstance(value, float) else str(value)
-        cmd += ["-p", f"{name}:={text}"]
-    return cmd
+    return node_command(role, params_file, ["--log-level", "info", *param_args(params)])
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
     """SIGINT, wait, then SIGKILL; the exit code (None if it had to be killed)."""
-    if proc.poll() is None:
-        try:
-            proc.send_signal(signal.SIGINT)
-        except ProcessLookupError:
-            pass
-    try:
-        return proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=5)
-        return None
+    return stop_process(proc, signal.SIGINT, timeout_s)
 
 
 def _log_tail(path: Path, lines: int = 15) -> str:

@@ -32,13 +32,13 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import pytest
 
+from payload_id.ros.processes import node_command, node_env, param_args, rss_kb, stop_process
+
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_FULL = ROOT / "msg_configs" / "paper_full_states.yaml"
 PARAMS_STRAIN = ROOT / "msg_configs" / "paper_strain_gauges.yaml"
-LOOPBACK_XML = ROOT / "payload_id" / "ros" / "dds" / "cyclonedds-loopback.xml"
 #: longest wait [s] for a process to exit after a signal
 EXIT_TIMEOUT_S = 15.0
-NODE = (sys.executable, "-m", "payload_id.ros.executables")
 CLI = (sys.executable, "-m", "payload_id.cli")
 
 
@@ -48,15 +48,9 @@ def random_domain(lo: int = 100, hi: int = 200) -> int:
 
 
 def dds_env(domain: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment of a node process: this repository first on PYTHONPATH, ``domain``,
-    loopback-only DDS, one BLAS thread."""
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1",
-                "CYCLONEDDS_URI": LOOPBACK_XML.as_uri(),
-                "PYTHONPATH": str(ROOT) + os.pathsep + env.get("PYTHONPATH", ""),
-                "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
-    env.update(extra or {})
-    return env
+    """Environment of a node process (:func:`payload_id.ros.processes.node_env`): this
+    repository first on PYTHONPATH, ``domain``, loopback-only DDS, one BLAS thread."""
+    return node_env(domain, extra=extra)
 
 
 @contextmanager
@@ -77,26 +71,14 @@ def domain_in_this_process(env: Mapping[str, str]) -> Iterator[None]:
 
 
 def params(values: Mapping[str, Any]) -> list[str]:
-    """``-p name:=value`` arguments; floats keep their decimal point (ROS 2 static typing)."""
-    out: list[str] = []
-    for k, v in values.items():
-        if isinstance(v, bool):
-            text = "true" if v else "false"
-        elif isinstance(v, float):
-            text = repr(v)
-        else:
-            text = str(v)
-        out += ["-p", f"{k}:={text}"]
-    return out
+    """``-p name:=value`` arguments (:func:`payload_id.ros.processes.param_args`)."""
+    return param_args(values)
 
 
 def node_cmd(role: str, ros_args: Sequence[str] = (), params_file: Path | None = PARAMS_FULL
              ) -> list[str]:
     """Command line of the ``simulator`` / ``identifier`` executable on the DDS runtime."""
-    cmd = [*NODE, role, "--dds", "--loopback", "--ros-args"]
-    if params_file is not None:
-        cmd += ["--params-file", str(params_file)]
-    return cmd + list(ros_args)
+    return node_command(role, params_file, ros_args)
 
 
 def record_cmd(out: Path, *args: str) -> list[str]:
@@ -163,14 +145,11 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = EXIT
          ) -> int:
     """Send ``sig`` (if it still runs) and return its exit status; a process that does not
     exit within ``timeout`` s is killed and fails the test."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        kill(proc)
+    rc = stop_process(proc, sig, timeout)  # kills it when it does not stop in time
+    if rc is None:
         pytest.fail(f"process did not stop within {timeout} s of signal {sig}:\n"
                     f"{_describe(proc)}")
+    return rc
 
 
 def wait_until(condition: Callable[[], bool], timeout: float, what: str, *,
@@ -222,17 +201,6 @@ class ProcessGroup:
         self.kill_all()
 
 
-def rss_kb(pid: int) -> int | None:
-    """Resident set size [kB] of a process (``VmRSS`` of /proc/<pid>/status), None if gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
 def simulator_steps(log: str) -> int:
     """Steps the simulator made, from its ``stopped after N steps`` log line."""
     m = re.search(r"stopped after (\d+) steps", log)
@@ -240,7 +208,7 @@ def simulator_steps(log: str) -> int:
     return int(m.group(1))
 
 
-__all__ = ["CLI", "EXIT_TIMEOUT_S", "LOOPBACK_XML", "NODE", "PARAMS_FULL", "PARAMS_STRAIN",
+__all__ = ["CLI", "EXIT_TIMEOUT_S", "PARAMS_FULL", "PARAMS_STRAIN",
            "Process", "ProcessGroup", "ROOT", "dds_env", "domain_in_this_process", "kill",
            "node_cmd", "params", "random_domain", "record_cmd", "rss_kb", "simulator_steps",
            "start", "stop", "wait", "wait_until"]
