@@ -639,6 +639,50 @@ def test_flow_control_bounds_the_unconsumed_backlog_of_a_starved_consumer(dds_en
             rt.close()
 
 
+def test_simulator_start_waits_until_every_output_topic_stopped_matching(dds_env):
+    """wait_for_subscribers counts the measurement topics, but a subscriber's other readers
+    (a recorder's payload/truth) match one by one, a few ms later. The first step waits until
+    no output topic's matched count changed for DISCOVERY_QUIET_S, so a truth reader created
+    30 ms after the joint_states reader still receives the first sample (seen in CI: a
+    recorder missed truth stamps 0-2 ms at real_time_factor 5)."""
+    from payload_id.nodes.samples import TOPIC_TRUTH, Publication
+    from payload_id.ros.runtime import host_simulator
+
+    class Sim(_FastSim):
+        OUTPUT_TOPICS = (TOPIC_JOINT_STATES, TOPIC_TRUTH)
+        wait_for_subscribers, wait_timeout = 1, 10.0
+
+        def step(self):
+            (joint,) = super().step()
+            return [joint, Publication(TOPIC_TRUTH,
+                                       InertiaSample(joint.sample.stamp_ns, 100.0, 200.0))]
+
+    n = 300
+    listener = DdsRuntime("recorder", "/q", loopback=True)
+    sim_rt = DdsRuntime("simulator", "/q", loopback=True)
+    joints, truths = [], []
+    listener.create_subscription(TOPIC_JOINT_STATES, JS, joints.append)
+    sim = Sim(n, max_backlog=0)  # no flow control: nothing else delays the first step
+    thread = threading.Thread(target=host_simulator, args=(sim_rt, sim), daemon=True)
+    thread.start()
+    try:
+        time.sleep(0.03)
+        # deep and volatile (as a recorder with --volatile): no latched history hides a miss
+        listener.create_subscription(TOPIC_TRUTH, TOPIC_TYPES[TOPIC_TRUTH], truths.append,
+                                     qos=("reliable", 10000, "volatile"))
+        deadline = time.monotonic() + 20
+        while (len(joints) < n or len(truths) < n) and time.monotonic() < deadline:
+            listener.spin_once(0.02)
+        thread.join(10)
+        assert not thread.is_alive()
+        expected = [k * 1_000_000 for k in range(1, n + 1)]
+        assert [s.stamp_ns for s in joints] == expected
+        assert [s.stamp_ns for s in truths] == expected, (len(truths), truths[:1])
+    finally:
+        for rt in (sim_rt, listener):
+            rt.close()
+
+
 def test_host_identifier_polls_background_results_without_new_samples(dds_env):
     """A result that becomes ready after the last sample goes out within the poll period, not
     only with the next sample or at shutdown; progress is reported (ready, then left)."""

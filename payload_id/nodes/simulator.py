@@ -110,8 +110,9 @@ SIMULATOR_OWN_PARAMETERS = [
     ParameterSpec("wait_for_subscribers", 0,
                   "before the first step, wait until joint_states and link_states each have "
                   "this many subscribers, and a progress-reporting identifier among them is "
-                  "ready (0 = do not wait); set it when the identifier must see the first "
-                  "sample (demo, tests, launch files)", 0, 1000),
+                  "ready, and no output topic has matched a new subscriber for 0.1 s "
+                  "(0 = do not wait); set it when the identifier or a recorder must see the "
+                  "first sample (demo, tests, launch files)", 0, 1000),
     ParameterSpec("wait_timeout", 30.0,
                   "longest wait [s] for wait_for_subscribers (then start anyway) and for a "
                   "flow-controlled consumer that makes no progress (then stop waiting for it)",

@@ -71,6 +71,11 @@ WAIT_POLL_S = 0.01
 #: for a progress-reporting consumer to announce itself ready (its readers then have matched
 #: the simulator's writers too, so not even the first sample is treated as history).
 SETTLE_S = 0.5
+#: Simulator start-up: the matched-subscriber counts of *every* output topic must have been
+#: unchanged this long [s] before the first step. A subscriber's readers match one by one
+#: (SEDP), so a recorder matched on joint_states may match payload/truth a few ms later; at a
+#: high real_time_factor its first truth samples would otherwise go out before it listens.
+DISCOVERY_QUIET_S = 0.1
 
 
 class SamplePublisher(Protocol):
@@ -318,7 +323,9 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
     - Start: with ``node.wait_for_subscribers = n > 0``, the first step waits (at most
       ``node.wait_timeout`` s, re-checked every :data:`WAIT_POLL_S` inside ``spin``, so
       signals work) until joint_states and link_states each have n matched subscribers, then
-      up to :data:`SETTLE_S` for a progress-reporting consumer to say it is ready.
+      up to :data:`SETTLE_S` for a progress-reporting consumer to say it is ready, and
+      until no output topic has gained or lost a matched subscriber for
+      :data:`DISCOVERY_QUIET_S` (the other readers of those subscribers have matched too).
     - ``real_time_factor > 0``: step k is due at ``k * period_s / real_time_factor`` wall
       seconds after the first; a timer (period ``max(period_s / rtf, MIN_TICK_S)``) publishes
       every due step, so the average rate is exact; behind by more than
@@ -420,7 +427,8 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             flow.on_change = resume
 
     if wait_count > 0:
-        wait = {"deadline": time.monotonic() + wait_timeout, "matched_at": None, "timer": None}
+        wait = {"deadline": time.monotonic() + wait_timeout, "matched_at": None, "timer": None,
+                "all_counts": None, "changed_at": time.monotonic()}
 
         def wait_tick() -> None:
             now = time.monotonic()
@@ -428,8 +436,12 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             matched = all(c is None or c >= wait_count for c in counts)
             if matched and wait["matched_at"] is None:
                 wait["matched_at"] = now
-            ready = matched and (flow.max_backlog <= 0 or flow.consumers
-                                 or now - wait["matched_at"] >= SETTLE_S)
+            all_counts = [_matched_subscriptions(p) for p in outputs.publishers.values()]
+            if all_counts != wait["all_counts"]:
+                wait["all_counts"], wait["changed_at"] = all_counts, now
+            ready = (matched and now - wait["changed_at"] >= DISCOVERY_QUIET_S
+                     and (flow.max_backlog <= 0 or flow.consumers
+                          or now - wait["matched_at"] >= SETTLE_S))
             if not ready and now < wait["deadline"]:
                 return
             wait["timer"].cancel()
