@@ -449,6 +449,9 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
                 who = (f"; ready: {', '.join(sorted(flow.consumers))}" if flow.consumers else "")
                 runtime.log("info", f"{wait_count} subscriber(s) matched on the measurement "
                                     f"topics{who}; starting the simulation")
+            elif matched and now - wait["changed_at"] < DISCOVERY_QUIET_S:
+                runtime.log("warn", f"subscriptions to the output topics still changing after "
+                                    f"{wait_timeout:g} s; starting anyway")
             else:
                 runtime.log("warn", f"fewer than {wait_count} subscriber(s) on the measurement "
                                     f"topics after {wait_timeout:g} s; starting anyway")
