@@ -7,6 +7,7 @@ fail for a broken implementation. Budget: well under 90 s on the shared 2-core m
 import io
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -164,6 +165,57 @@ def test_baseline_estimates_and_bad_sensor_sets():
     with pytest.raises(ValueError, match="regularization"):
         ApsaSettings(chi=0.0)
     assert default_settings("rls", sc2.sensors) == default_settings("rls", sc2.sensors)
+
+
+# --- tuning -------------------------------------------------------------------------------
+def test_tune_finds_the_grid_optimum_and_refine_a_local_one():
+    """tune() over a one-axis grid is exhaustive: it picks the argmin of the criterion (mean
+    MAD / truth over the windows, recomputed here by hand). refine() ends where no single
+    parameter change on its axes lowers the score, and reports the parameters at an axis end."""
+    from payload_id.identification.baselines import refine, settings_from_dict, tune
+
+    windows = []
+    for seed in (11, 12):
+        sc, w = noisy_window("full", 0.05, seed)
+        windows.append(w)
+    cfg = sc.config()
+
+    def score(method, settings):
+        th = np.array([fit_baseline_theta(method, w, cfg, settings) for w in windows])
+        return float(np.mean(np.mean(np.abs(th - TRUTH), axis=0) / TRUTH))
+
+    cutoffs = (0.5, 1.0, 4.0)
+    res = tune("batch_ls", windows, cfg, TRUTH, grid={"regression": {"cutoff_hz": cutoffs}})
+    by_hand = {fc: score("batch_ls", settings_from_dict(
+        "batch_ls", {"regression": {"cutoff_hz": fc}})) for fc in cutoffs}
+    assert len(set(by_hand.values())) == 3  # the axis matters
+    assert res["settings"]["regression"]["cutoff_hz"] == min(by_hand, key=by_hand.get)
+    assert res["score"] == pytest.approx(min(by_hand.values()), rel=1e-12)
+    # the start (class defaults) plus each grid point once: scores are cached
+    assert res["evaluated"] == len(set(cutoffs) | {RegressionSettings().cutoff_hz})
+
+    start = ApsaSettings(regression=RegressionSettings(cutoff_hz=1.0), mu=0.03, order=4,
+                         passes=3, decay=0.5)
+    axes = {"mu": (0.003, 0.01, 0.03), "passes": (3, 6), "decay": (0.5, 1.0)}
+    ref = refine("apsa", windows, cfg, TRUTH, start, axes)
+    best = settings_from_dict("apsa", ref["settings"])
+    assert ref["score"] <= score("apsa", start)
+    assert ref["score"] == pytest.approx(score("apsa", best), rel=1e-12)
+    for name, values in axes.items():  # a local optimum along every axis
+        for v in values:
+            assert score("apsa", replace(best, **{name: v})) >= ref["score"] - 1e-15, (name, v)
+    ends = {n for n, vals in axes.items()
+            if getattr(best, n) in (vals[0], vals[-1]) and (n, getattr(best, n)) != ("decay", 1.0)}
+    assert set(ref["edges"]) == ends
+    for name in ref["edges"]:
+        assert set(ref["edges"][name]) == set(axes[name])
+
+
+def fit_baseline_theta(method, window, cfg, settings):
+    from payload_id.identification.baselines import fit_baseline
+
+    reg = build_regression(window, cfg.plant, cfg.sensors, settings.regression)
+    return fit_baseline(method, reg, settings).theta
 
 
 # --- Monte Carlo --------------------------------------------------------------------------

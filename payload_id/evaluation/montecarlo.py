@@ -417,8 +417,12 @@ def tune_baselines(sensor_set: str = "full", noise: float = 0.05,
                    grid: Mapping[str, Mapping[str, Sequence]] | None = None,
                    progress: bool | None = None) -> dict[str, dict[str, Any]]:
     """Grid-search the baselines' settings on the tuning seeds (never used by the evaluation);
-    returns {method: tune() result} (see :func:`payload_id.identification.baselines.tune`)."""
-    from payload_id.identification.baselines import TUNING_SEEDS, tune
+    returns {method: tune() result} (see :func:`payload_id.identification.baselines.tune`).
+    APSA's grid optimum is then refined one parameter at a time on wider axes
+    (:func:`~payload_id.identification.baselines.refine`,
+    :data:`~payload_id.identification.baselines.APSA_REFINE_AXES`; its result has "edges")."""
+    from payload_id.identification.baselines import (APSA_REFINE_AXES, TUNING_SEEDS, refine,
+                                                     settings_from_dict, tune)
 
     seeds = list(TUNING_SEEDS if seeds is None else seeds)
     windows = []
@@ -432,6 +436,9 @@ def tune_baselines(sensor_set: str = "full", noise: float = 0.05,
     with _blas_one_thread():
         for m in methods:
             out[m] = tune(m, windows, cfg, sc.truth, grid)
+            if m == "apsa" and grid is None:
+                out[m] = refine(m, windows, cfg, sc.truth,
+                                settings_from_dict(m, out[m]["settings"]), APSA_REFINE_AXES)
             bar.update(1, m)
     bar.close()
     return out

@@ -604,6 +604,49 @@ def _grid(spec: Mapping[str, Sequence]) -> list[dict]:
     return out
 
 
+class _Scorer:
+    """The tuning criterion of ``method`` on fixed noisy ``windows`` with known ``truth``:
+    mean over m_e and J_e of MAD / truth (Eq. 57), inf when any window fails. Regressions are
+    built once per regression setting, scores cached per settings."""
+
+    def __init__(self, method: str, windows: Iterable, config, truth: Sequence[float]):
+        self.method, self.config = method, config
+        self.windows = list(windows)
+        self.truth = np.asarray(truth, float)
+        self.regs: dict[RegressionSettings, list[Regression]] = {}
+        self.scores: dict[str, tuple] = {}
+
+    def __call__(self, settings) -> tuple:
+        """(settings, MAD m_e, MAD J_e, score)."""
+        key = repr(settings)
+        if key in self.scores:
+            return self.scores[key]
+        r = settings.regression
+        try:
+            if r not in self.regs:
+                self.regs[r] = [build_regression(w, self.config.plant, self.config.sensors, r)
+                                for w in self.windows]
+            th = np.array([fit_baseline(self.method, g, settings).theta for g in self.regs[r]])
+        except (RegressionError, ValueError, np.linalg.LinAlgError):
+            th = np.full((len(self.windows), 2), np.nan)
+        mad = np.mean(np.abs(th - self.truth), axis=0)
+        score = float(np.mean(mad / self.truth)) if np.all(np.isfinite(mad)) else math.inf
+        self.scores[key] = (settings, float(mad[0]), float(mad[1]), score)
+        return self.scores[key]
+
+    def result(self, best: tuple, **extra: Any) -> dict[str, Any]:
+        table = [(settings_to_dict(v[0]), v[1], v[2], v[3]) for v in self.scores.values()]
+        return {"settings": settings_to_dict(best[0]), "mad": [best[1], best[2]],
+                "score": best[3], "evaluated": len(self.scores), "table": table, **extra}
+
+
+def _with(settings, name: str, value: Any):
+    """``settings`` with one field replaced: a RegressionSettings field or the method's own."""
+    if name in RegressionSettings.__dataclass_fields__:
+        return replace(settings, regression=replace(settings.regression, **{name: value}))
+    return replace(settings, **{name: value})
+
+
 def tune(method: str, windows: Iterable, config, truth: Sequence[float],
          grid: Mapping[str, Mapping[str, Sequence]] | None = None, rounds: int = 2,
          start=None) -> dict[str, Any]:
@@ -618,38 +661,14 @@ def tune(method: str, windows: Iterable, config, truth: Sequence[float],
     [(settings dict, mad_m, mad_j, score)]}.
     """
     grid = dict(TUNING_GRID if grid is None else grid)
-    windows = list(windows)
-    truth = np.asarray(truth, float)
-    kind = SETTINGS_TYPES[method]
-    cur = start if start is not None else kind()
-    regs_cache: dict[RegressionSettings, list[Regression]] = {}
-    scores: dict[str, tuple] = {}
-
-    def evaluate(settings) -> tuple:
-        key = repr(settings)
-        if key in scores:
-            return scores[key]
-        r = settings.regression
-        try:
-            if r not in regs_cache:
-                regs_cache[r] = [build_regression(w, config.plant, config.sensors, r)
-                                 for w in windows]
-            th = np.array([fit_baseline(method, g, settings).theta for g in regs_cache[r]])
-        except (RegressionError, ValueError, np.linalg.LinAlgError):
-            th = np.full((len(windows), 2), np.nan)
-        mad = np.mean(np.abs(th - truth), axis=0)
-        score = float(np.mean(mad / truth)) if np.all(np.isfinite(mad)) else math.inf
-        scores[key] = (settings, float(mad[0]), float(mad[1]), score)
-        return scores[key]
-
-    best = evaluate(cur)
+    evaluate = _Scorer(method, windows, config, truth)
+    best = evaluate(start if start is not None else SETTINGS_TYPES[method]())
     reg_grid = _grid(grid.get("regression", {}))
     own_grid = _grid(grid.get(method, {}))
     for _ in range(max(int(rounds), 1)):
         before = best[0]
         for rs in reg_grid:
-            cand = replace(best[0], regression=replace(best[0].regression, **rs))
-            got = evaluate(cand)
+            got = evaluate(replace(best[0], regression=replace(best[0].regression, **rs)))
             if got[3] < best[3]:
                 best = got
         for ms in own_grid:
@@ -658,9 +677,51 @@ def tune(method: str, windows: Iterable, config, truth: Sequence[float],
                 best = got
         if best[0] == before:
             break
-    table = [(settings_to_dict(v[0]), v[1], v[2], v[3]) for v in scores.values()]
-    return {"settings": settings_to_dict(best[0]), "mad": [best[1], best[2]], "score": best[3],
-            "evaluated": len(scores), "table": table}
+    return evaluate.result(best)
+
+
+#: Axes of :func:`refine` for APSA: wider than :data:`TUNING_GRID` (whose product would cost
+#: hours), searched one parameter at a time from the grid's optimum.
+APSA_REFINE_AXES: dict[str, tuple] = {
+    "mu": (0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.1),
+    "order": (1, 2, 4, 8, 16, 32, 64, 128),
+    "passes": (5, 10, 20, 40, 80),
+    "decay": (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
+    "cutoff_hz": (0.25, 0.35, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0),
+    "filter_order": (1, 2, 4, 6),
+    "differentiator": ("auto", "position", "mixed"),
+}
+
+
+def refine(method: str, windows: Iterable, config, truth: Sequence[float], start,
+           axes: Mapping[str, Sequence], rounds: int = 3) -> dict[str, Any]:
+    """One parameter at a time: for each of ``axes`` (a settings field, regression or the
+    method's own -> the values to try) keep the best value with the others fixed; repeat until a
+    round changes nothing (at most ``rounds``). Same criterion and return value as
+    :func:`tune`, plus "edges": {parameter: {value: score}} for every parameter whose final
+    value is the first or last of its axis (a wider axis might help; the natural bounds
+    ``order`` 1, ``filter_order`` 1 and ``decay`` 1 do not count)."""
+    evaluate = _Scorer(method, windows, config, truth)
+    best = evaluate(start)
+    for _ in range(max(int(rounds), 1)):
+        before = best[0]
+        for name, values in axes.items():
+            for v in values:
+                got = evaluate(_with(best[0], name, v))
+                if got[3] < best[3]:
+                    best = got
+        if best[0] == before:
+            break
+    natural = {"order": 1, "decay": 1.0, "filter_order": 1}
+    edges = {}
+    final = settings_to_dict(best[0])
+    for name, values in axes.items():
+        value = final["regression"][name] if name in final["regression"] else final[name]
+        if isinstance(value, str) or len(values) < 2 or natural.get(name) == value:
+            continue
+        if value in (values[0], values[-1]):
+            edges[name] = {v: evaluate(_with(best[0], name, v))[3] for v in values}
+    return evaluate.result(best, edges=edges)
 
 
 def _reg(cutoff_hz: float, filter_order: int, differentiator: str) -> dict[str, Any]:
