@@ -194,10 +194,10 @@ def test_tune_finds_the_grid_optimum_and_refine_a_local_one():
     # the start (class defaults) plus each grid point once: scores are cached
     assert res["evaluated"] == len(set(cutoffs) | {RegressionSettings().cutoff_hz})
 
-    start = ApsaSettings(regression=RegressionSettings(cutoff_hz=1.0), mu=0.03, order=4,
-                         passes=3, decay=0.5)
-    axes = {"mu": (0.003, 0.01, 0.03), "passes": (3, 6), "decay": (0.5, 1.0)}
-    ref = refine("apsa", windows, cfg, TRUTH, start, axes)
+    start = ApsaSettings(regression=RegressionSettings(cutoff_hz=1.0), mu=0.1, order=4,
+                         passes=2, decay=1.0)
+    axes = {"mu": (0.003, 0.01, 0.1), "passes": (2, 6), "decay": (0.5, 1.0)}
+    ref = refine("apsa", windows, cfg, TRUTH, start, axes, min_gain=0.0)
     best = settings_from_dict("apsa", ref["settings"])
     assert ref["score"] <= score("apsa", start)
     assert ref["score"] == pytest.approx(score("apsa", best), rel=1e-12)
@@ -209,6 +209,10 @@ def test_tune_finds_the_grid_optimum_and_refine_a_local_one():
     assert set(ref["edges"]) == ends
     for name in ref["edges"]:
         assert set(ref["edges"][name]) == set(axes[name])
+    # no change can lower the score by more than 100 %: the start stays
+    stay = refine("apsa", windows, cfg, TRUTH, start, axes, min_gain=1.0)
+    assert settings_from_dict("apsa", stay["settings"]) == start
+    assert ref["score"] < stay["score"]  # while the search above did find a better point
 
 
 def fit_baseline_theta(method, window, cfg, settings):

@@ -728,7 +728,9 @@ def _baselines_section(mc, d, tuned, grid, seeds, used) -> list[str]:
          "set and method. Grid: " + "; ".join(
              f"{k}: " + ", ".join(f"{p} in {list(v)}" for p, v in g.items()) for k, g in grid.items()
              if g) + " (APSA: the regression grid reduced to cutoff 0.5-2 Hz, orders 2 and 4, "
-         "differentiators auto / mixed; see `baselines.TUNED`). The tuning assumes nothing about "
+         "differentiators auto / mixed, then refined one parameter at a time on wider axes, "
+         "`baselines.refine` on `APSA_REFINE_AXES`, moves of > 1 % only; no value ends on an "
+         "axis edge; see `baselines.TUNED`). The tuning assumes nothing about "
          "the window's start (initial_state = 'estimate'); the last column shows the same "
          "settings with the at-rest assumption, valid for this scenario only.", ""]
     rows = []

@@ -694,11 +694,14 @@ APSA_REFINE_AXES: dict[str, tuple] = {
 
 
 def refine(method: str, windows: Iterable, config, truth: Sequence[float], start,
-           axes: Mapping[str, Sequence], rounds: int = 3) -> dict[str, Any]:
+           axes: Mapping[str, Sequence], rounds: int = 3, min_gain: float = 0.01
+           ) -> dict[str, Any]:
     """One parameter at a time: for each of ``axes`` (a settings field, regression or the
-    method's own -> the values to try) keep the best value with the others fixed; repeat until a
-    round changes nothing (at most ``rounds``). Same criterion and return value as
-    :func:`tune`, plus "edges": {parameter: {value: score}} for every parameter whose final
+    method's own -> the values to try) move to the best value with the others fixed if it lowers
+    the score by more than ``min_gain`` (relative; the MAD of 20 tuning seeds has a sampling
+    error of ~17 %, 0.6 / (0.8 sqrt 20) for normal errors, so smaller gains are noise, often
+    bought with more passes or a larger projection order); repeat until a round changes nothing
+    (at most ``rounds``). Same criterion and return value as :func:`tune`, plus "edges": {parameter: {value: score}} for every parameter whose final
     value is the first or last of its axis (a wider axis might help; the natural bounds
     ``order`` 1, ``filter_order`` 1 and ``decay`` 1 do not count)."""
     evaluate = _Scorer(method, windows, config, truth)
@@ -706,10 +709,13 @@ def refine(method: str, windows: Iterable, config, truth: Sequence[float], start
     for _ in range(max(int(rounds), 1)):
         before = best[0]
         for name, values in axes.items():
+            here = best
             for v in values:
-                got = evaluate(_with(best[0], name, v))
+                got = evaluate(_with(here[0], name, v))
                 if got[3] < best[3]:
                     best = got
+            if not best[3] < here[3] * (1 - min_gain):
+                best = here
         if best[0] == before:
             break
     natural = {"order": 1, "decay": 1.0, "filter_order": 1}
@@ -750,7 +756,9 @@ def _tuned_set(scenario: str, regs: Mapping[str, tuple], own: Mapping[str, Mappi
 #: Tuned settings: ``tune()`` on :data:`TUNING_SEEDS` (20 noisy windows per sensor set, 5 %
 #: noise, paper scenario, 2 rounds, ``initial_state="estimate"``), run on 2026-12-14: batch LS
 #: and RLS on :data:`TUNING_GRID`; APSA on TUNING_GRID's own grid with a reduced regression grid
-#: (cutoff 0.5-2 Hz, orders 2 and 4, differentiators auto / mixed) from its previous optimum.
+#: (cutoff 0.5-2 Hz, orders 2 and 4, differentiators auto / mixed) from its previous optimum,
+#: then :func:`refine` on :data:`APSA_REFINE_AXES` (min_gain 1 %): the full set's optimum stayed,
+#: the strain set's cutoff moved 0.5 -> 0.35 Hz (score -1.1 %); no value ends on an axis edge.
 #: "mad" is the MAD [kg, kg m^2] on the tuning seeds, "score" the criterion (mean MAD / truth),
 #: "score_rest" the criterion of the same settings with ``initial_state="rest"`` (valid here only
 #: because the paper's window starts at rest).
@@ -765,10 +773,10 @@ TUNED: dict[str, dict[str, Any]] = {
         score_rest={"batch_ls": 0.002912, "rls": 0.002787, "apsa": 0.003380}),
     "strain": _tuned_set(
         "paper_strain (encoder + gyro + gauges at 0.1 / 0.4 / 0.7 m), 5 % noise",
-        regs={"batch_ls": (1.25, 2, "mixed"), "rls": (1.25, 2, "mixed"), "apsa": (0.5, 2, "mixed")},
+        regs={"batch_ls": (1.25, 2, "mixed"), "rls": (1.25, 2, "mixed"), "apsa": (0.35, 2, "mixed")},
         own={"rls": {"gamma": 1.0, "z0": 1e6},
              "apsa": {"mu": 0.003, "chi": 1e-3, "order": 1, "passes": 20, "decay": 0.7}},
-        mad={"batch_ls": [0.5571, 1.5453], "rls": [0.5571, 1.5453], "apsa": [0.6850, 1.3396]},
-        score={"batch_ls": 0.006649, "rls": 0.006649, "apsa": 0.006774},
-        score_rest={"batch_ls": 0.006248, "rls": 0.006248, "apsa": 0.005781}),
+        mad={"batch_ls": [0.5571, 1.5453], "rls": [0.5571, 1.5453], "apsa": [0.6577, 1.3652]},
+        score={"batch_ls": 0.006649, "rls": 0.006649, "apsa": 0.006702},
+        score_rest={"batch_ls": 0.006248, "rls": 0.006248, "apsa": 0.006507}),
 }
