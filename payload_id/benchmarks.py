@@ -685,7 +685,41 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
                                 **_summarize_alt([res], truth_w)}
     out["mdof_markov_check"] = _mdof_markov_check(alts, full)
     out["srim_comparison"] = _srim_verdict(conditions)
+    if alts.mdof is not None and plan.srim_horizons:
+        log("alternatives: where the time goes (paper excitation, noise-free)")
+        out["split"] = _time_split(plan, alts, full, min(plan.srim_horizons))
     return out
+
+
+def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str, Any]:
+    """What a 3x speed-up over SRIM would have to fit into, measured on one noise-free paper
+    window, round-robin: SRIM's realization alone, the shared back end alone (on SRIM's
+    realization: the same 6-state A, C as ours), both together, and the whole paper chain.
+    ``needed_ms`` = (SRIM + back end) / 3; ``left_ms`` = what would remain of it for our
+    validation, OKID and ERA once the back end every method shares is paid."""
+    from payload_id.identification import identify
+
+    w = _windows(_record(full, "paper", 1.8), 1.8, 0.0, [0])[0]
+    u, ys, ysc = alts._scaled(w)
+    options = {"method": "srim", "horizon": horizon, "order": 6, "find": "AC"}
+
+    def realize():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return alts.mdof.system(u, ys, dt=DT, **options)
+
+    a, _, c, _ = realize()
+    cfg = _config(full, "paper")
+    timed = time_round_robin({
+        "srim_realization": realize,
+        "back_end": lambda: alts._finish(a, c, ysc),
+        "srim_total": lambda: alts.mdof_system(w, **options),
+        "paper_chain": lambda: identify(w, cfg)}, max(plan.repeats, 15))
+    med = {k: v["stats"]["median_ms"] for k, v in timed.items()}
+    needed = med["srim_total"] / TARGET_SRIM_SPEEDUP
+    return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": "paper, noise 0",
+            "time": {k: v["stats"] for k, v in timed.items()},
+            "needed_ms": needed, "left_ms": needed - med["back_end"]}
 
 
 def _err_text(e: Any) -> str:
@@ -1266,6 +1300,11 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
             else:
                 b = _none_as_accurate(r)
             parts.append(f"{cond}: {a}; {b}")
+        sp = alt.get("split")
+        if sp:
+            parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} ms "
+                         f"for the whole paper chain, of which the back end every method shares "
+                         f"takes {_f(sp['time']['back_end']['median_ms'])} ms")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "
@@ -1604,6 +1643,27 @@ def render_markdown(r: dict[str, Any]) -> str:
                          "fastest payload_id as accurate", "ms", "payload error", "speed-up",
                          "met (strict)", "cheapest SRIM (A,C) as accurate as it", "ms",
                          "payload error", "speed-up", "speed-up vs SRIM h=20 (A,B,C,D)"], rows)
+            L.append("")
+        sp = alt.get("split")
+        if sp:
+            tm = sp["time"]
+            L.append(f"**What 3x would have to fit into** ({sp['window']}, {sp['srim']}, "
+                     f"round-robin, {tm['paper_chain']['n']} timed calls each):")
+            L.append("")
+            L += _table(["part", "time"], [
+                ["SRIM realization (mdof.system)", _ms(tm["srim_realization"])],
+                ["shared back end (modes + payload least squares, every method pays it)",
+                 _ms(tm["back_end"])],
+                ["SRIM total (realization + back end)", _ms(tm["srim_total"])],
+                ["payload_id paper chain (validation, OKID, ERA, back end, checks)",
+                 _ms(tm["paper_chain"])]])
+            L.append("")
+            L.append(f"3x faster than SRIM means the paper chain in {_f(sp['needed_ms'])} ms; "
+                     f"after the back end that leaves {_f(sp['left_ms'])} ms for the window "
+                     f"checks, OKID and ERA, which take "
+                     f"{_f(tm['paper_chain']['median_ms'] - tm['back_end']['median_ms'])} ms. "
+                     "Under noise the question does not arise: no SRIM configuration reaches "
+                     "the modal stage's accuracy (tables above).")
             L.append("")
         md = alt.get("mdof_defaults")
         if md:

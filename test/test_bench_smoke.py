@@ -63,6 +63,13 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
     for tool in ("mdof", "nfoursid"):
         names = alt["conditions"][0]["methods"]
         assert any(tool in n for n in names) or tool in alt["missing"], tool
+    if "mdof" not in alt["missing"]:  # the 3x budget, split into its parts
+        assert "What 3x would have to fit into" in (quick_report[0] / "bench.md").read_text()
+        sp = alt["split"]
+        tm = {k: v["median_ms"] for k, v in sp["time"].items()}
+        assert set(tm) == {"srim_realization", "back_end", "srim_total", "paper_chain"}
+        assert sp["needed_ms"] == pytest.approx(tm["srim_total"] / 3)
+        assert sp["left_ms"] == pytest.approx(sp["needed_ms"] - tm["back_end"])
     streaming = report["streaming"]
     assert streaming["step_costs"]["plant_step_us_linear"] > 0
     dds = streaming["dds"]
