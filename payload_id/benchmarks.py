@@ -257,6 +257,28 @@ def blas_info() -> dict[str, Any]:
     return {"env": env, "pools": pools, "threadpoolctl": pools is not None}
 
 
+def cpu_times() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs from /proc/stat (None where there is none). Steal is
+    the time the hypervisor ran other guests while this VM wanted the CPU: on a shared machine
+    it slows every timing without showing in the load average."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            fields = fh.readline().split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu" or len(fields) < 9:
+        return None
+    values = [int(x) for x in fields[1:]]
+    return values[7], sum(values[:8])  # user nice system idle iowait irq softirq steal
+
+
+def steal_share(start: tuple[int, int] | None, end: tuple[int, int] | None) -> float | None:
+    """Fraction of the CPU time between two :func:`cpu_times` readings that was stolen."""
+    if start is None or end is None or end[1] <= start[1]:
+        return None
+    return (end[0] - start[0]) / (end[1] - start[1])
+
+
 def machine_info() -> dict[str, Any]:
     try:
         affinity = len(os.sched_getaffinity(0))
@@ -1378,8 +1400,11 @@ def run_benchmark(plan: Plan = FULL, out: Path | None = None, blas_threads: int 
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
 
+    result["steal"] = {}
+
     def section(name: str, fn: Callable[[], Any]) -> None:
         t0 = time.perf_counter()
+        cpu0 = cpu_times()
         try:
             result[name] = fn()
         except Exception as exc:  # noqa: BLE001 - report what failed, keep the other sections
@@ -1389,6 +1414,7 @@ def run_benchmark(plan: Plan = FULL, out: Path | None = None, blas_threads: int 
                             "traceback": traceback.format_exc()[-3000:]}
             log(f"{name} FAILED: {exc}")
         result["seconds"][name] = time.perf_counter() - t0
+        result["steal"][name] = steal_share(cpu0, cpu_times())
 
     if "latency" in sections:
         section("latency", lambda: bench_latency(plan, log))
@@ -1512,6 +1538,11 @@ def render_markdown(r: dict[str, Any]) -> str:
              f"{', '.join(f'{x:.2f}' for x in (m['load_average'] or []))}, at the end "
              f"{', '.join(f'{x:.2f}' for x in (m.get('load_average_end') or []))} (1, 5, 15 min; "
              "other work on the machine shows here)")
+    steal = {k: v for k, v in (r.get("steal") or {}).items() if v is not None}
+    if steal:
+        L.append("- CPU steal (time the hypervisor gave other guests; slows every timing without "
+                 "showing in the load average): " + ", ".join(
+                     f"{k} {100 * v:.1f} %" for k, v in steal.items()))
     vers = ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v)
     L.append(f"- Python {m['python']}; {vers}; payload_id {m['payload_id_commit'] or '?'}")
     pools = b.get("pools")

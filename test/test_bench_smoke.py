@@ -40,6 +40,18 @@ def test_quick_bench_writes_markdown_and_json(quick_report) -> None:
     for dist in ("numpy", "scipy"):
         assert report["machine"]["versions"][dist]
     assert "pools" in report["blas"] and "env" in report["blas"]
+    assert set(report["steal"]) == set(SECTIONS)  # CPU steal per section (None: no /proc/stat)
+    for share in report["steal"].values():
+        assert share is None or 0.0 <= share <= 1.0
+
+
+def test_steal_share_from_proc_stat_readings() -> None:
+    assert benchmarks.steal_share((10, 1000), (25, 1300)) == pytest.approx(0.05)
+    assert benchmarks.steal_share(None, (25, 1300)) is None
+    assert benchmarks.steal_share((10, 1000), (10, 1000)) is None  # no time passed
+    now = benchmarks.cpu_times()
+    if now is not None:  # Linux: steal <= total, both counters
+        assert 0 <= now[0] <= now[1]
 
 
 def test_every_section_ran_or_says_why_not(quick_report) -> None:
