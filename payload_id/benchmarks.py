@@ -1689,12 +1689,18 @@ def render_markdown(r: dict[str, Any]) -> str:
                 ["payload_id paper chain (validation, OKID, ERA, back end, checks)",
                  _ms(tm["paper_chain"])]])
             L.append("")
+            ours_front = tm["paper_chain"]["median_ms"] - tm["back_end"]["median_ms"]
+            if sp["left_ms"] > 0:
+                budget = (f"after the back end that leaves {_f(sp['left_ms'])} ms for the window "
+                          f"checks, OKID and ERA, which take {_f(ours_front)} ms")
+            else:
+                budget = (f"the back end alone ({_f(tm['back_end']['median_ms'])} ms) already "
+                          "exceeds that, so in this timing no method that ends in the same "
+                          "payload least squares can be 3x faster than SRIM (our window checks, "
+                          f"OKID and ERA take {_f(ours_front)} ms on top)")
             L.append(f"3x faster than SRIM means the paper chain in {_f(sp['needed_ms'])} ms; "
-                     f"after the back end that leaves {_f(sp['left_ms'])} ms for the window "
-                     f"checks, OKID and ERA, which take "
-                     f"{_f(tm['paper_chain']['median_ms'] - tm['back_end']['median_ms'])} ms. "
-                     "Under noise the question does not arise: no SRIM configuration reaches "
-                     "the modal stage's accuracy (tables above).")
+                     f"{budget}. Under noise the question does not arise: no SRIM "
+                     "configuration reaches the modal stage's accuracy (tables above).")
             L.append("")
         md = alt.get("mdof_defaults")
         if md:
