@@ -639,14 +639,18 @@ def test_flow_control_bounds_the_unconsumed_backlog_of_a_starved_consumer(dds_en
             rt.close()
 
 
-def test_simulator_start_waits_until_every_output_topic_stopped_matching(dds_env):
+def test_simulator_start_waits_until_every_output_topic_stopped_matching(dds_env, monkeypatch):
     """wait_for_subscribers counts the measurement topics, but a subscriber's other readers
-    (a recorder's payload/truth) match one by one, a few ms later. The first step waits until
-    no output topic's matched count changed for DISCOVERY_QUIET_S, so a truth reader created
-    30 ms after the joint_states reader still receives the first sample (seen in CI: a
-    recorder missed truth stamps 0-2 ms at real_time_factor 5)."""
+    (a recorder's payload/truth) match one by one, later. The first step waits until no output
+    topic's matched count changed for DISCOVERY_QUIET_S, so a truth reader created after the
+    joint_states reader has matched still receives the first sample (seen in CI: a recorder
+    missed truth stamps 0-2 ms at real_time_factor 5). The quiet time is raised to 1 s here so
+    a busy machine cannot make the test pass or fail by its timing."""
     from payload_id.nodes.samples import TOPIC_TRUTH, Publication
+    from payload_id.ros import runtime as host
     from payload_id.ros.runtime import host_simulator
+
+    monkeypatch.setattr(host, "DISCOVERY_QUIET_S", 1.0)
 
     class Sim(_FastSim):
         OUTPUT_TOPICS = (TOPIC_JOINT_STATES, TOPIC_TRUTH)
@@ -666,7 +670,12 @@ def test_simulator_start_waits_until_every_output_topic_stopped_matching(dds_env
     thread = threading.Thread(target=host_simulator, args=(sim_rt, sim), daemon=True)
     thread.start()
     try:
-        time.sleep(0.03)
+        deadline = time.monotonic() + 10
+        while listener.count_publishers(TOPIC_JOINT_STATES) < 1 and time.monotonic() < deadline:
+            listener.spin_once(0.01)  # the simulator's writer is there: it sees our reader
+        assert listener.count_publishers(TOPIC_JOINT_STATES) >= 1
+        time.sleep(0.1)  # the simulator has matched the joint reader and is polling
+        assert sim.k == 0  # still waiting: the measurement topics alone do not start it
         # deep and volatile (as a recorder with --volatile): no latched history hides a miss
         listener.create_subscription(TOPIC_TRUTH, TOPIC_TYPES[TOPIC_TRUTH], truths.append,
                                      qos=("reliable", 10000, "volatile"))

@@ -110,7 +110,8 @@ SIMULATOR_OWN_PARAMETERS = [
     ParameterSpec("wait_for_subscribers", 0,
                   "before the first step, wait until joint_states and link_states each have "
                   "this many subscribers, and a progress-reporting identifier among them is "
-                  "ready, and no output topic has matched a new subscriber for 0.1 s "
+                  "ready, and no output topic's matched-subscriber count has changed for "
+                  "0.1 s (DISCOVERY_QUIET_S) "
                   "(0 = do not wait); set it when the identifier or a recorder must see the "
                   "first sample (demo, tests, launch files)", 0, 1000),
     ParameterSpec("wait_timeout", 30.0,

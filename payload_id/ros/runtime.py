@@ -325,7 +325,8 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
       signals work) until joint_states and link_states each have n matched subscribers, then
       up to :data:`SETTLE_S` for a progress-reporting consumer to say it is ready, and
       until no output topic has gained or lost a matched subscriber for
-      :data:`DISCOVERY_QUIET_S` (the other readers of those subscribers have matched too).
+      :data:`DISCOVERY_QUIET_S` (the other readers of those subscribers have matched too; a
+      subscriber that creates a reader later than that still misses the first samples).
     - ``real_time_factor > 0``: step k is due at ``k * period_s / real_time_factor`` wall
       seconds after the first; a timer (period ``max(period_s / rtf, MIN_TICK_S)``) publishes
       every due step, so the average rate is exact; behind by more than
@@ -427,8 +428,12 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             flow.on_change = resume
 
     if wait_count > 0:
-        wait = {"deadline": time.monotonic() + wait_timeout, "matched_at": None, "timer": None,
-                "all_counts": None, "changed_at": time.monotonic()}
+        def output_counts() -> list[int | None]:
+            return [_matched_subscriptions(p) for p in outputs.publishers.values()]
+
+        t_wait = time.monotonic()
+        wait = {"deadline": t_wait + wait_timeout, "matched_at": None, "timer": None,
+                "all_counts": output_counts(), "changed_at": t_wait, "changes": 0}
 
         def wait_tick() -> None:
             now = time.monotonic()
@@ -436,9 +441,10 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             matched = all(c is None or c >= wait_count for c in counts)
             if matched and wait["matched_at"] is None:
                 wait["matched_at"] = now
-            all_counts = [_matched_subscriptions(p) for p in outputs.publishers.values()]
+            all_counts = output_counts()
             if all_counts != wait["all_counts"]:
                 wait["all_counts"], wait["changed_at"] = all_counts, now
+                wait["changes"] += 1
             ready = (matched and now - wait["changed_at"] >= DISCOVERY_QUIET_S
                      and (flow.max_backlog <= 0 or flow.consumers
                           or now - wait["matched_at"] >= SETTLE_S))
@@ -449,12 +455,17 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
                 who = (f"; ready: {', '.join(sorted(flow.consumers))}" if flow.consumers else "")
                 runtime.log("info", f"{wait_count} subscriber(s) matched on the measurement "
                                     f"topics{who}; starting the simulation")
-            elif matched and now - wait["changed_at"] < DISCOVERY_QUIET_S:
-                runtime.log("warn", f"subscriptions to the output topics still changing after "
-                                    f"{wait_timeout:g} s; starting anyway")
-            else:
+            elif not matched:
                 runtime.log("warn", f"fewer than {wait_count} subscriber(s) on the measurement "
                                     f"topics after {wait_timeout:g} s; starting anyway")
+            elif wait["changes"] and now - wait["changed_at"] < DISCOVERY_QUIET_S:
+                runtime.log("warn", f"subscriptions to the output topics still changing after "
+                                    f"{wait_timeout:g} s; starting anyway")
+            else:  # matched; wait_timeout ended the settling (discovery, a ready consumer)
+                runtime.log("info", f"{wait_count} subscriber(s) matched on the measurement "
+                                    f"topics; starting at wait_timeout {wait_timeout:g} s "
+                                    "without waiting longer for discovery to settle or for a "
+                                    "progress-reporting consumer to be ready")
             start()
 
         wait["timer"] = runtime.create_timer(WAIT_POLL_S, wait_tick)
