@@ -197,20 +197,34 @@ def test_tune_finds_the_grid_optimum_and_refine_a_local_one():
     start = ApsaSettings(regression=RegressionSettings(cutoff_hz=1.0), mu=0.1, order=4,
                          passes=2, decay=1.0)
     axes = {"mu": (0.003, 0.01, 0.1), "passes": (2, 6), "decay": (0.5, 1.0)}
-    ref = refine("apsa", windows, cfg, TRUTH, start, axes, min_gain=0.0)
+    ref = refine("apsa", windows, cfg, TRUTH, start, axes, min_z=0.0)  # move on any gain
     best = settings_from_dict("apsa", ref["settings"])
     assert ref["score"] <= score("apsa", start)
     assert ref["score"] == pytest.approx(score("apsa", best), rel=1e-12)
     for name, values in axes.items():  # a local optimum along every axis
         for v in values:
             assert score("apsa", replace(best, **{name: v})) >= ref["score"] - 1e-15, (name, v)
-    ends = {n for n, vals in axes.items()
-            if getattr(best, n) in (vals[0], vals[-1]) and (n, getattr(best, n)) != ("decay", 1.0)}
+    # "edges": the axes whose best value (around the result) is an end, natural bounds aside
+    tops = {n: min(vals, key=lambda v: score("apsa", replace(best, **{n: v})))
+            for n, vals in axes.items()}
+    ends = {n for n, v in tops.items()
+            if v in (axes[n][0], axes[n][-1]) and (n, v) != ("decay", 1.0)}
     assert set(ref["edges"]) == ends
-    for name in ref["edges"]:
-        assert set(ref["edges"][name]) == set(axes[name])
-    # no change can lower the score by more than 100 %: the start stays
-    stay = refine("apsa", windows, cfg, TRUTH, start, axes, min_gain=1.0)
+    for name, edge in ref["edges"].items():
+        assert edge["best"] == tops[name] and set(edge["scores"]) == set(axes[name])
+    # the paired gain z of the move start -> best, by hand
+    from payload_id.identification.baselines import _Scorer
+
+    per = {k: np.array([np.mean(np.abs(fit_baseline_theta("apsa", w, cfg, st) - TRUTH) / TRUTH)
+                        for w in windows]) for k, st in (("start", start), ("best", best))}
+    d = per["start"] - per["best"]
+    scorer = _Scorer("apsa", windows, cfg, TRUTH)
+    scorer(start), scorer(best)
+    assert scorer.gain_z(start, best) == pytest.approx(
+        d.mean() / (d.std(ddof=1) / math.sqrt(d.size)), rel=1e-9)
+    assert scorer.gain_z(best, start) == -math.inf  # a loss is no gain
+    # no gain is infinitely many standard errors: the start stays
+    stay = refine("apsa", windows, cfg, TRUTH, start, axes, min_z=math.inf)
     assert settings_from_dict("apsa", stay["settings"]) == start
     assert ref["score"] < stay["score"]  # while the search above did find a better point
 

@@ -727,10 +727,11 @@ def _baselines_section(mc, d, tuned, grid, seeds, used) -> list[str]:
          "criterion mean over both parameters of MAD / truth at 5 % noise, separately per sensor "
          "set and method. Grid: " + "; ".join(
              f"{k}: " + ", ".join(f"{p} in {list(v)}" for p, v in g.items()) for k, g in grid.items()
-             if g) + " (APSA: the regression grid reduced to cutoff 0.5-2 Hz, orders 2 and 4, "
-         "differentiators auto / mixed, then refined one parameter at a time on wider axes, "
-         "`baselines.refine` on `APSA_REFINE_AXES`, moves of > 1 % only; no value ends on an "
-         "axis edge; see `baselines.TUNED`). The tuning assumes nothing about "
+             if g) + ". APSA, then: refined one parameter at a time on wider axes "
+         "(`baselines.refine` on `APSA_REFINE_AXES`), moving only on a gain of at least 2 "
+         "standard errors over the tuning seeds (paired). `baselines.TUNED` records how the "
+         "default settings were made (APSA's grid search there used a reduced regression grid); "
+         "`--retune` runs the whole grid and the refinement. The tuning assumes nothing about "
          "the window's start (initial_state = 'estimate'); the last column shows the same "
          "settings with the at-rest assumption, valid for this scenario only.", ""]
     rows = []

@@ -615,9 +615,11 @@ class _Scorer:
         self.truth = np.asarray(truth, float)
         self.regs: dict[RegressionSettings, list[Regression]] = {}
         self.scores: dict[str, tuple] = {}
+        self.per_window: dict[str, np.ndarray] = {}  # settings -> (n,) mean |error| / truth
 
     def __call__(self, settings) -> tuple:
-        """(settings, MAD m_e, MAD J_e, score)."""
+        """(settings, MAD m_e, MAD J_e, score); the score is the mean over the windows of
+        :meth:`window_scores`."""
         key = repr(settings)
         if key in self.scores:
             return self.scores[key]
@@ -632,7 +634,22 @@ class _Scorer:
         mad = np.mean(np.abs(th - self.truth), axis=0)
         score = float(np.mean(mad / self.truth)) if np.all(np.isfinite(mad)) else math.inf
         self.scores[key] = (settings, float(mad[0]), float(mad[1]), score)
+        self.per_window[key] = np.mean(np.abs(th - self.truth) / self.truth, axis=1)
         return self.scores[key]
+
+    def gain_z(self, here, there) -> float:
+        """Paired test of moving from settings ``here`` to ``there`` on the same windows: the mean
+        per-window gain of the criterion over its standard error (inf: a gain on every window
+        alike, or ``here`` failing where ``there`` does not; -inf: no gain)."""
+        d = self.per_window[repr(here)] - self.per_window[repr(there)]
+        if not np.all(np.isfinite(d)):
+            ok = np.all(np.isfinite(self.per_window[repr(there)]))
+            return math.inf if ok else -math.inf
+        mean = float(np.mean(d))
+        if not mean > 0:
+            return -math.inf
+        se = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
+        return mean / se if se > 0 else math.inf
 
     def result(self, best: tuple, **extra: Any) -> dict[str, Any]:
         table = [(settings_to_dict(v[0]), v[1], v[2], v[3]) for v in self.scores.values()]
@@ -694,39 +711,40 @@ APSA_REFINE_AXES: dict[str, tuple] = {
 
 
 def refine(method: str, windows: Iterable, config, truth: Sequence[float], start,
-           axes: Mapping[str, Sequence], rounds: int = 3, min_gain: float = 0.01
+           axes: Mapping[str, Sequence], rounds: int = 3, min_z: float = 2.0
            ) -> dict[str, Any]:
     """One parameter at a time: for each of ``axes`` (a settings field, regression or the
-    method's own -> the values to try) move to the best value with the others fixed if it lowers
-    the score by more than ``min_gain`` (relative; the MAD of 20 tuning seeds has a sampling
-    error of ~17 %, 0.6 / (0.8 sqrt 20) for normal errors, so smaller gains are noise, often
-    bought with more passes or a larger projection order); repeat until a round changes nothing
-    (at most ``rounds``). Same criterion and return value as :func:`tune`, plus "edges": {parameter: {value: score}} for every parameter whose final
-    value is the first or last of its axis (a wider axis might help; the natural bounds
-    ``order`` 1, ``filter_order`` 1 and ``decay`` 1 do not count)."""
+    method's own -> the values to try) find the best value with the others fixed, and move there
+    only if the gain is significant on the tuning windows: the mean per-window gain of the
+    criterion at least ``min_z`` standard errors (paired, same windows; 0 = any gain). Gains
+    below that are the seeds' noise, and moving on them fits the tuning seeds, not the method.
+    Repeat until a round changes nothing (at most ``rounds``). Same criterion and return value
+    as :func:`tune`, plus "edges": {parameter: {"best": value, "z": gain z of the best value over
+    the chosen one, "scores": {value: score}}} for every axis whose best value, around the final
+    settings, is its first or last (a wider axis might help; the natural bounds ``order`` 1,
+    ``filter_order`` 1 and ``decay`` 1 do not count)."""
     evaluate = _Scorer(method, windows, config, truth)
     best = evaluate(start)
     for _ in range(max(int(rounds), 1)):
         before = best[0]
         for name, values in axes.items():
             here = best
-            for v in values:
-                got = evaluate(_with(here[0], name, v))
-                if got[3] < best[3]:
-                    best = got
-            if not best[3] < here[3] * (1 - min_gain):
-                best = here
+            cand = min((evaluate(_with(here[0], name, v)) for v in values), key=lambda g: g[3])
+            if cand[3] < here[3] and evaluate.gain_z(here[0], cand[0]) > min_z:
+                best = cand
         if best[0] == before:
             break
     natural = {"order": 1, "decay": 1.0, "filter_order": 1}
     edges = {}
-    final = settings_to_dict(best[0])
     for name, values in axes.items():
-        value = final["regression"][name] if name in final["regression"] else final[name]
-        if isinstance(value, str) or len(values) < 2 or natural.get(name) == value:
+        if len(values) < 2 or isinstance(values[0], str):
             continue
-        if value in (values[0], values[-1]):
-            edges[name] = {v: evaluate(_with(best[0], name, v))[3] for v in values}
+        scores = {v: evaluate(_with(best[0], name, v)) for v in values}
+        top = min(values, key=lambda v: scores[v][3])
+        if top in (values[0], values[-1]) and natural.get(name) != top:
+            edges[name] = {"best": top, "z": evaluate.gain_z(best[0], scores[top][0])
+                           if scores[top][0] != best[0] else 0.0,
+                           "scores": {v: g[3] for v, g in scores.items()}}
     return evaluate.result(best, edges=edges)
 
 
@@ -757,8 +775,11 @@ def _tuned_set(scenario: str, regs: Mapping[str, tuple], own: Mapping[str, Mappi
 #: noise, paper scenario, 2 rounds, ``initial_state="estimate"``), run on 2026-12-14: batch LS
 #: and RLS on :data:`TUNING_GRID`; APSA on TUNING_GRID's own grid with a reduced regression grid
 #: (cutoff 0.5-2 Hz, orders 2 and 4, differentiators auto / mixed) from its previous optimum,
-#: then :func:`refine` on :data:`APSA_REFINE_AXES` (min_gain 1 %): the full set's optimum stayed,
-#: the strain set's cutoff moved 0.5 -> 0.35 Hz (score -1.1 %); no value ends on an axis edge.
+#: then :func:`refine` on :data:`APSA_REFINE_AXES` (min_z 2): no move was significant, both
+#: optima stayed. Full set: every axis' best value is interior. Strain set: mu and passes are
+#: best at an axis end (0.001: score 0.6763 % vs 0.6774 %, z 1.1; 80 passes = 40: 0.6764 %,
+#: z 0.6), flat within 0.2 %, so a wider axis cannot matter. (The best single move, cutoff
+#: 0.5 -> 0.35 Hz, lowers the score by 1.1 % at z 0.3: the tuning seeds' noise.)
 #: "mad" is the MAD [kg, kg m^2] on the tuning seeds, "score" the criterion (mean MAD / truth),
 #: "score_rest" the criterion of the same settings with ``initial_state="rest"`` (valid here only
 #: because the paper's window starts at rest).
@@ -773,10 +794,10 @@ TUNED: dict[str, dict[str, Any]] = {
         score_rest={"batch_ls": 0.002912, "rls": 0.002787, "apsa": 0.003380}),
     "strain": _tuned_set(
         "paper_strain (encoder + gyro + gauges at 0.1 / 0.4 / 0.7 m), 5 % noise",
-        regs={"batch_ls": (1.25, 2, "mixed"), "rls": (1.25, 2, "mixed"), "apsa": (0.35, 2, "mixed")},
+        regs={"batch_ls": (1.25, 2, "mixed"), "rls": (1.25, 2, "mixed"), "apsa": (0.5, 2, "mixed")},
         own={"rls": {"gamma": 1.0, "z0": 1e6},
              "apsa": {"mu": 0.003, "chi": 1e-3, "order": 1, "passes": 20, "decay": 0.7}},
-        mad={"batch_ls": [0.5571, 1.5453], "rls": [0.5571, 1.5453], "apsa": [0.6577, 1.3652]},
-        score={"batch_ls": 0.006649, "rls": 0.006649, "apsa": 0.006702},
-        score_rest={"batch_ls": 0.006248, "rls": 0.006248, "apsa": 0.006507}),
+        mad={"batch_ls": [0.5571, 1.5453], "rls": [0.5571, 1.5453], "apsa": [0.6850, 1.3396]},
+        score={"batch_ls": 0.006649, "rls": 0.006649, "apsa": 0.006774},
+        score_rest={"batch_ls": 0.006248, "rls": 0.006248, "apsa": 0.005781}),
 }
