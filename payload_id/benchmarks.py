@@ -709,7 +709,10 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
     out["srim_comparison"] = _srim_verdict(conditions)
     if alts.mdof is not None and plan.srim_horizons:
         log("alternatives: where the time goes (paper excitation, noise-free)")
-        out["split"] = _time_split(plan, alts, full, min(plan.srim_horizons))
+        try:
+            out["split"] = _time_split(plan, alts, full, min(plan.srim_horizons))
+        except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
+            out["split"] = {"error": f"{type(exc).__name__}: {exc}"}
     return out
 
 
@@ -1323,10 +1326,16 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
                 b = _none_as_accurate(r)
             parts.append(f"{cond}: {a}; {b}")
         sp = alt.get("split")
-        if sp:
-            parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} ms "
-                         f"for the whole paper chain, of which the back end every method shares "
-                         f"takes {_f(sp['time']['back_end']['median_ms'])} ms")
+        if sp and "error" not in sp:
+            back = sp["time"]["back_end"]["median_ms"]
+            if sp["left_ms"] > 0:
+                parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
+                             f"ms for the whole paper chain, {_f(back)} ms of it for the back "
+                             "end every method shares")
+            else:
+                parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
+                             f"ms for the whole paper chain, less than the {_f(back)} ms of the "
+                             "back end every method shares")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "
@@ -1540,8 +1549,10 @@ def render_markdown(r: dict[str, Any]) -> str:
              "other work on the machine shows here)")
     steal = {k: v for k, v in (r.get("steal") or {}).items() if v is not None}
     if steal:
-        L.append("- CPU steal (time the hypervisor gave other guests; slows every timing without "
-                 "showing in the load average): " + ", ".join(
+        L.append(f"- CPU steal (time the hypervisor gave other guests, as a share of all "
+                 f"{m['nproc']} CPUs' time, so up to {m['nproc']}x that on the one CPU a "
+                 "single-threaded section uses; it slows every timing without showing in the "
+                 "load average): " + ", ".join(
                      f"{k} {100 * v:.1f} %" for k, v in steal.items()))
     vers = ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v)
     L.append(f"- Python {m['python']}; {vers}; payload_id {m['payload_id_commit'] or '?'}")
@@ -1676,7 +1687,10 @@ def render_markdown(r: dict[str, Any]) -> str:
                          "payload error", "speed-up", "speed-up vs SRIM h=20 (A,B,C,D)"], rows)
             L.append("")
         sp = alt.get("split")
-        if sp:
+        if sp and "error" in sp:
+            L.append(f"The split of the 3x budget failed: {sp['error']}.")
+            L.append("")
+        elif sp:
             tm = sp["time"]
             L.append(f"**What 3x would have to fit into** ({sp['window']}, {sp['srim']}, "
                      f"round-robin, {tm['paper_chain']['n']} timed calls each):")
