@@ -62,7 +62,7 @@ for every coordinate and for tau, or that mode leaves a bias:
   differentiation of noisy positions.
 * "mixed": the hat kernel with the central difference of a measured velocity where one exists
   (theta from the gyro in the strain set). Much less noise, but not consistent across
-  coordinates: noise-free bias -0.3 % / -0.6 % with the strain set.
+  coordinates: noise-free bias -0.64 % (m_e) / -0.53 % (J_e) with the strain set.
 * "auto": "velocity" when every coordinate has a velocity channel, else "position".
 
 What the strain-gauge set (encoder + gyro + 3 gauges) allows: q (theta measured, eta from the
