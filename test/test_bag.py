@@ -734,7 +734,10 @@ def run_and_kill(path: Path, storage: str, stop_after: int,
     return reported
 
 
-posix_only = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
+posix_only = pytest.mark.skipif(
+    not hasattr(signal, "SIGKILL"),
+    reason="kills the recorder mid-write with SIGKILL, which this OS does not have (Windows); "
+           "Linux, where the suite runs, always has it")
 
 
 @posix_only

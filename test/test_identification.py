@@ -247,3 +247,19 @@ def test_system_markov_equals_the_recursion_of_eq_29():
             blocks = [rng.normal(size=(m, r))] + [0.3 * rng.normal(size=(m, r + m))
                                                   for _ in range(p)]
             assert np.array_equal(system_markov(blocks, 30, r, m), reference(blocks, 30, r, m))
+
+
+def test_estimate_stores_only_a_physical_payload():
+    """One check for every method: m_e and J_e finite and > 0, else ERROR, values withheld."""
+    from payload_id.identification.estimate import ERROR, OK, Estimate
+
+    cov = np.diag([0.01, 0.04])
+    good = Estimate()
+    assert good.set_payload(100.0, 200.0, cov) and good.status == OK
+    assert (good.mass, good.inertia, good.sd_inertia) == (100.0, 200.0, pytest.approx(0.2))
+    for mass, inertia in ((-1.0, 200.0), (100.0, 0.0), (np.nan, 200.0), (100.0, np.inf)):
+        est = Estimate()
+        assert not est.set_payload(mass, inertia, cov)
+        assert est.status == ERROR and "physically inconsistent estimate" in est.reasons[0]
+        assert np.isnan(est.mass) and np.isnan(est.inertia)
+        assert np.all(np.isnan(est.covariance))  # no covariance of a withheld estimate

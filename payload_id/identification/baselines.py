@@ -557,12 +557,8 @@ def identify_baseline(window, config, method: str, settings=None):
     q["regression_samples"] = float(reg.n_samples)
     q["cutoff_hz"] = float(settings.regression.cutoff_hz or math.nan)
     th = fit.theta
-    if not (np.all(np.isfinite(th)) and th[0] > 0 and th[1] > 0):
-        est.flag(ERROR, f"physically inconsistent estimate: mass {th[0]:.4g} kg, inertia "
-                 f"{th[1]:.4g} kg m^2 (both must be > 0)")
+    if not est.set_payload(th[0], th[1], fit.covariance):
         return est
-    est.mass, est.inertia = float(th[0]), float(th[1])
-    est.covariance = np.asarray(fit.covariance, float)
     q["seconds"] = time.perf_counter() - t0
     return est
 

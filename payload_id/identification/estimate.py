@@ -71,6 +71,17 @@ class Estimate:
         if _LEVEL[level] > _LEVEL[self.status]:
             self.status = level
 
+    def set_payload(self, mass: float, inertia: float, covariance) -> bool:
+        """Store (m_e [kg], J_e [kg m^2]) and their covariance if physically possible (both
+        finite and > 0); otherwise flag ERROR with the values, keep NaN, and return False."""
+        if not (math.isfinite(mass) and math.isfinite(inertia) and mass > 0 and inertia > 0):
+            self.flag(ERROR, f"physically inconsistent estimate: mass {mass:.4g} kg, inertia "
+                      f"{inertia:.4g} kg m^2 (both must be > 0)")
+            return False
+        self.mass, self.inertia = float(mass), float(inertia)
+        self.covariance = np.asarray(covariance, float)
+        return True
+
     def flag_uncertainty(self, relative_sd: float, max_relative_sd: float) -> None:
         """Judge the precision: ``relative_sd`` = max(SD_m / m, SD_J / J).
 

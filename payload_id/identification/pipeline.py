@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from payload_id.identification.era import era, select_order
-from payload_id.identification.estimate import ERROR, OK, WARN, Estimate, IdentificationError
+from payload_id.identification.estimate import ERROR, WARN, Estimate, IdentificationError
 from payload_id.identification.modal import extract_modes
 from payload_id.identification.okid import okid
 from payload_id.identification.payload import payload_equations, solve_payload
@@ -340,11 +340,7 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
         est.flag(ERROR, f"payload least squares is rank deficient / ill-conditioned "
                  f"(condition {fit.condition:.3g}): the modes do not determine both parameters")
         return est
-    est.mass, est.inertia, est.covariance = fit.mass, fit.inertia, fit.covariance
-    if not (fit.mass > 0 and fit.inertia > 0):
-        est.flag(ERROR, f"physically inconsistent estimate: mass {fit.mass:.4g} kg, inertia "
-                 f"{fit.inertia:.4g} kg m^2 (both must be > 0)")
-        est.mass = est.inertia = math.nan
+    if not est.set_payload(fit.mass, fit.inertia, fit.covariance):
         return est
     est.flag_uncertainty(max(est.sd_mass / abs(fit.mass), est.sd_inertia / abs(fit.inertia)),
                          config.max_relative_sd)

@@ -503,12 +503,8 @@ def identify_ml(window, config, start=None):
         est.flag(WARN, note)
     if not res.converged:
         est.flag(WARN, "the maximum-likelihood iteration did not converge")
-    if not (np.all(np.isfinite(theta)) and theta[0] > 0 and theta[1] > 0):
-        est.flag(ERROR, f"physically inconsistent estimate: mass {theta[0]:.4g} kg, inertia "
-                 f"{theta[1]:.4g} kg m^2 (both must be > 0)")
+    if not est.set_payload(theta[0], theta[1], res.covariance):
         return est
-    est.mass, est.inertia = float(theta[0]), float(theta[1])
-    est.covariance = np.asarray(res.covariance, float)
     if not np.all(np.isfinite(est.covariance)):
         est.flag(WARN, "the data do not determine both parameters (singular Fisher information)")
     else:

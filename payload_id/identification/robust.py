@@ -874,12 +874,8 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
         q[f"noise_sd:{name}"] = float(s)
     for note in res.notes:
         est.flag(WARN, note)
-    if not (np.all(np.isfinite(theta)) and theta[0] > 0 and theta[1] > 0):
-        est.flag(ERROR, f"physically inconsistent estimate: mass {theta[0]:.4g} kg, inertia "
-                 f"{theta[1]:.4g} kg m^2 (both must be > 0)")
+    if not est.set_payload(theta[0], theta[1], res.covariance):
         return
-    est.mass, est.inertia = float(theta[0]), float(theta[1])
-    est.covariance = np.asarray(res.covariance, float)
     est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
                          config.max_relative_sd)
     if est.status == ERROR:
