@@ -123,7 +123,6 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
 
     domain = args.domain if args.domain is not None else random.randint(201, 230)
     env = node_env(domain)
-    os.environ.update({"ROS_DOMAIN_ID": str(domain), "PAYLOAD_ID_DDS_LOOPBACK": "1"})
     work = Path(args.work) if args.work else Path(os.environ.get("TMPDIR", "/tmp")) / (
         f"payload_id_soak_{os.getpid()}")
     work.mkdir(parents=True, exist_ok=True)

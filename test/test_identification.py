@@ -198,12 +198,10 @@ def test_config_model_is_cached_and_the_config_stays_frozen_and_picklable():
 
 
 def test_frequency_check_uses_the_same_eigenproblem_as_a_new_model():
-    from payload_id.identification.pipeline import _natural_frequencies
-
     cfg = IdentifierConfig(PAPER_PLANT, full_state_sensors(2))
     for m, j in ((100.0, 200.0), (150.0, 300.0), (1.0, 0.5)):
         new = ManipulatorModel(PAPER_PLANT.with_payload(m, j)).natural_frequencies
-        assert np.array_equal(_natural_frequencies(cfg.model, m, j), new)
+        assert np.array_equal(cfg.model.natural_frequencies_at(m, j), new)
 
 
 def test_warm_up_runs_every_method_and_leaves_results_unchanged():

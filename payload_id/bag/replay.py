@@ -96,12 +96,13 @@ _JOINT_STATE = TOPIC_TYPES[TOPIC_JOINT_STATES]
 class ReplayWindow:
     """One identified window: ``stamp_ns`` = its last sample (what ``payload/estimate`` and
     ``/diagnostics`` are stamped with), the full :class:`~payload_id.identification.estimate.
-    Estimate`, and the identification's wall time ``latency_ms``."""
+    Estimate`, the identification's wall time ``latency_ms``, and whether the node published
+    ``payload/estimate`` for it (its rule: OK, or WARN with ``publish_warn``)."""
 
     stamp_ns: int
     estimate: Any = field(repr=False)
     latency_ms: float = math.nan
-    publish_warn: bool = True
+    published: bool = False
 
     @property
     def stamp(self) -> float:
@@ -141,12 +142,6 @@ class ReplayWindow:
         them on ``payload/eigenvalues``."""
         return np.array([[m.eigenvalue.real, m.eigenvalue.imag, m.frequency_hz, m.damping,
                           m.mpc] for m in self.estimate.modes], dtype=float).reshape(-1, 5)
-
-    @property
-    def published(self) -> bool:
-        """True if the node published an estimate for it (status OK, or WARN with the
-        identifier's ``publish_warn``)."""
-        return self.status == "OK" or (self.status == "WARN" and self.publish_warn)
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"stamp_ns": self.stamp_ns, "stamp": self.stamp}
@@ -586,7 +581,9 @@ def _collect(node: Any, pubs: list[Any], new_windows: int, windows: list[ReplayW
              diagnostics: list[DiagnosticSample]) -> None:
     """Record the windows identified during one node call from its publications."""
     ends = []
+    published = False
     for p in pubs:
+        published = published or p.topic == TOPIC_ESTIMATE
         if p.topic == TOPIC_DIAGNOSTICS:
             diagnostics.append(p.sample)
             values = dict(p.sample.values)
@@ -606,7 +603,7 @@ def _collect(node: Any, pubs: list[Any], new_windows: int, windows: list[ReplayW
         lat = float(latency)
     except ValueError:
         lat = math.nan
-    windows.append(ReplayWindow(int(stamp), node.last_estimate, lat, node.publish_warn))
+    windows.append(ReplayWindow(int(stamp), node.last_estimate, lat, published))
 
 
 def _notes(result: ReplayResult, node: Any) -> None:

@@ -120,7 +120,7 @@ import numpy as np
 import scipy.signal
 
 from payload_id.identification.estimate import inverse_information
-from payload_id.model.manipulator import ManipulatorModel
+from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.sensors import SensorSet
 
 BASELINE_METHODS = ("rls", "apsa", "batch_ls")
@@ -335,7 +335,7 @@ def build_regression(window, plant, sensors: SensorSet,
                      settings: RegressionSettings | None = None) -> Regression:
     """The inverse-dynamics regression Xi(t) w = delta(t) of one window (module docstring)."""
     s = settings or RegressionSettings()
-    model = ManipulatorModel(plant)
+    model = cached_model(plant)
     t = np.asarray(window.t, dtype=float)
     if t.size < 5:
         raise RegressionError(f"too few samples for the regression: {t.size}")
@@ -561,18 +561,6 @@ def identify_baseline(window, config, method: str, settings=None):
         return est
     q["seconds"] = time.perf_counter() - t0
     return est
-
-
-def identify_rls(window, config, settings: RlsSettings | None = None):
-    return identify_baseline(window, config, "rls", settings)
-
-
-def identify_apsa(window, config, settings: ApsaSettings | None = None):
-    return identify_baseline(window, config, "apsa", settings)
-
-
-def identify_batch_ls(window, config, settings: BatchSettings | None = None):
-    return identify_baseline(window, config, "batch_ls", settings)
 
 
 # --------------------------------------------------------------------------------------------

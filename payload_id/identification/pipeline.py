@@ -17,7 +17,7 @@ from payload_id.identification.estimate import ERROR, WARN, Estimate, Identifica
 from payload_id.identification.modal import extract_modes
 from payload_id.identification.okid import okid
 from payload_id.identification.payload import payload_equations, solve_payload
-from payload_id.model.manipulator import ManipulatorModel
+from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
 
@@ -66,33 +66,6 @@ class Window:
         return int(self.t.size)
 
 
-_MODELS: dict[PlantParameters, ManipulatorModel] = {}
-
-
-def _model_for(plant: PlantParameters) -> ManipulatorModel:
-    """A cached :class:`ManipulatorModel` per (hashable, frozen) :class:`PlantParameters`."""
-    try:
-        model = _MODELS.get(plant)
-    except TypeError:  # an unhashable plant: no cache
-        return ManipulatorModel(plant)
-    if model is None:
-        if len(_MODELS) > 64:
-            _MODELS.clear()
-        model = _MODELS[plant] = ManipulatorModel(plant)
-    return model
-
-
-def _natural_frequencies(model: ManipulatorModel, mass: float, inertia: float) -> np.ndarray:
-    """Undamped natural frequencies of ``model``'s link carrying (mass, inertia): the same
-    computation as ``ManipulatorModel(plant.with_payload(mass, inertia)).natural_frequencies``
-    (eigh(K, M0)), without rebuilding the mode-shape integrals."""
-    import scipy.linalg
-
-    w2, _ = scipy.linalg.eigh(model.stiffness_matrix,
-                              model.mass_matrix_at(float(mass), float(inertia)))
-    return np.sqrt(np.clip(w2, 0.0, None))
-
-
 @dataclass(frozen=True)
 class IdentifierConfig:
     """Prior knowledge and settings of the identifier.
@@ -132,13 +105,13 @@ class IdentifierConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         if self.order is not None and self.order < 1:
             raise ValueError(f"order must be >= 1 or None, got {self.order}")
-        self.sensors.validate_for(_model_for(self.plant))
+        self.sensors.validate_for(cached_model(self.plant))
 
     @property
     def model(self) -> ManipulatorModel:
         """The plant's :class:`ManipulatorModel`, shared by every config with equal ``plant``
         (building one evaluates the mode-shape integrals; the model is read-only)."""
-        return _model_for(self.plant)
+        return cached_model(self.plant)
 
     @property
     def expected_order(self) -> int:
@@ -347,7 +320,7 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
     if est.status == ERROR:
         return est
     # physical consistency: the model with the estimate must reproduce the identified frequencies
-    pred = _natural_frequencies(model, fit.mass, fit.inertia)[1:]
+    pred = model.natural_frequencies_at(fit.mass, fit.inertia)[1:]
     mism = [abs(m.omega - pred[np.argmin(np.abs(pred - m.omega))]) / m.omega for m in flexible]
     est.quality["frequency_mismatch"] = float(max(mism))
     if max(mism) > config.max_frequency_mismatch:

@@ -137,6 +137,15 @@ class ManipulatorModel:
         """Undamped natural frequencies [rad/s] of the linearized model (first = 0, rigid)."""
         return self.undamped_modes[0]
 
+    def natural_frequencies_at(self, mass: float, inertia: float) -> np.ndarray:
+        """Undamped natural frequencies [rad/s] of this link carrying (mass [kg], inertia
+        [kg m^2]): eigh(K, M0(mass, inertia)), the computation of ``ManipulatorModel(
+        params.with_payload(mass, inertia)).natural_frequencies`` without rebuilding the
+        mode-shape integrals."""
+        w2, _ = scipy.linalg.eigh(self.stiffness_matrix,
+                                  self.mass_matrix_at(float(mass), float(inertia)))
+        return np.sqrt(np.clip(w2, 0.0, None))
+
     # --- nonlinear right-hand side -------------------------------------------------------
     def velocity_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """E(q, q') q': Coriolis and centripetal generalised forces from Lagrange's equations."""
@@ -154,3 +163,21 @@ class ManipulatorModel:
         rhs = self.input_matrix[:, 0] * tau - self.velocity_forces(q, qd) \
             - self.damping_matrix @ qd - self.stiffness_matrix @ q
         return np.linalg.solve(self.mass_matrix(q), rhs)
+
+
+_MODELS: dict[PlantParameters, ManipulatorModel] = {}
+
+
+def cached_model(plant: PlantParameters) -> ManipulatorModel:
+    """A shared :class:`ManipulatorModel` per (hashable, frozen) :class:`PlantParameters`
+    (building one evaluates the mode-shape integrals; the model is read-only). Unhashable
+    plants get a new model each call."""
+    try:
+        model = _MODELS.get(plant)
+    except TypeError:
+        return ManipulatorModel(plant)
+    if model is None:
+        if len(_MODELS) > 64:
+            _MODELS.clear()
+        model = _MODELS[plant] = ManipulatorModel(plant)
+    return model

@@ -511,9 +511,7 @@ class IdentifierNode:
 def _slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:
     """Period [s] of the lowest flexible mode of the link carrying the payload (mass [kg],
     inertia [kg m^2])."""
-    from payload_id.model.manipulator import ManipulatorModel
-
-    omega = ManipulatorModel(config.plant.with_payload(mass, inertia)).natural_frequencies
+    omega = config.model.natural_frequencies_at(mass, inertia)
     flexible = [w for w in omega if w > config.rigid_frequency]
     return 2.0 * math.pi / min(flexible) if flexible else 0.0
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from payload_id.ros.dds import LOOPBACK_CONFIG
+from payload_id.threads import BLAS_ENV
 
 #: the directory that holds the ``payload_id`` package (put first on the children's path)
 SOURCE_ROOT = Path(__file__).resolve().parent.parent.parent
@@ -33,8 +34,7 @@ def node_env(domain_id: int, *, blas_threads: int = 1,
                 "CYCLONEDDS_URI": LOOPBACK_CONFIG.as_uri(),
                 "PYTHONPATH": str(SOURCE_ROOT) + (os.pathsep + path if path else "")})
     if blas_threads > 0:
-        env.update({k: str(blas_threads)
-                    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
+        env.update({k: str(blas_threads) for k in BLAS_ENV})
     env.update(extra or {})
     return env
 

@@ -347,8 +347,8 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
     flow = _FlowControl(runtime, getattr(node, "max_backlog", DEFAULT_MAX_BACKLOG),
                         period_s * 1e9, wait_timeout)
     outputs = _Outputs(runtime, list(node.OUTPUT_TOPICS))
-    measurement = [p for t, p in outputs.publishers.items()
-                   if t in (TOPIC_JOINT_STATES, TOPIC_LINK_STATES)]  # start-up wait
+    measurement = [k for k, t in enumerate(outputs.publishers)
+                   if t in (TOPIC_JOINT_STATES, TOPIC_LINK_STATES)]  # start-up wait: indices
     stats = SimulatorStats()
     state: dict[str, Any] = {"t0": None, "k0": 0, "timer": None, "first": None,
                              "behind_logged": False, "watchdog": None}
@@ -437,11 +437,11 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
 
         def wait_tick() -> None:
             now = time.monotonic()
-            counts = [_matched_subscriptions(p) for p in measurement]
-            matched = all(c is None or c >= wait_count for c in counts)
+            all_counts = output_counts()
+            matched = all(all_counts[k] is None or all_counts[k] >= wait_count
+                          for k in measurement)
             if matched and wait["matched_at"] is None:
                 wait["matched_at"] = now
-            all_counts = output_counts()
             if all_counts != wait["all_counts"]:
                 wait["all_counts"], wait["changed_at"] = all_counts, now
                 wait["changes"] += 1
