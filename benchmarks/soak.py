@@ -50,6 +50,7 @@ from payload_id.ros.processes import (  # noqa: E402 - after the path line
     node_command,
     node_env,
     rss_kb,
+    simulator_stop,
     stop_process,
 )
 
@@ -226,16 +227,14 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
     # -- samples and windows
     sim_text = (work / "simulator.log").read_text(errors="replace") \
         if (work / "simulator.log").exists() else ""
-    m = re.search(r"stopped after (\d+) steps", sim_text)
-    steps = int(m.group(1)) if m else None
-    m_rtf = re.search(r"stopped after .*real-time factor ([\d.]+)", sim_text)
+    steps, sim_rtf = simulator_stop(sim_text)
     finals = [dict(d.values) for d in diags if dict(d.values).get("final") == "true"]
     final = _ints(finals[-1]) if finals else {}
     if not final:
         result["notes"].append("no final diagnostics from the identifier")
         ok = False
     samples: dict[str, Any] = {"simulator_steps": steps,
-                               "achieved_real_time_factor": float(m_rtf.group(1)) if m_rtf else None}
+                               "achieved_real_time_factor": sim_rtf}
     for key in ("received_joint", "received_link", "paired", "unpaired", "gaps",
                 "missing_samples", "out_of_order", "duplicates", "rejected", "nonfinite",
                 "pending"):

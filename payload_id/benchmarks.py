@@ -58,7 +58,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from payload_id.ros.processes import cpu_seconds, node_command, node_env, stop_process
+from payload_id.ros.processes import cpu_seconds, node_command, node_env, simulator_stop, stop_process
 
 #: Truth of the benchmark windows (the paper's payload, Table 1).
 TRUE_MASS, TRUE_INERTIA = 100.0, 200.0
@@ -1078,10 +1078,7 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
     events = _log_events(sim_log)
     start = next((t for t, msg in events if "starting" in msg), None)
     stop_ev = next(((t, msg) for t, msg in events if "stopped after" in msg), None)
-    steps = None
-    if stop_ev:
-        m = re.search(r"stopped after (\d+) steps", stop_ev[1])
-        steps = int(m.group(1)) if m else None
+    steps = simulator_stop(stop_ev[1])[0] if stop_ev else None
     result["steps"] = steps
     final = [dict(d.values) for _, d in diags if dict(d.values).get("final") == "true"]
     counters = final[-1] if final else {}

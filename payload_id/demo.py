@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from payload_id.ros.processes import node_command, node_env, param_args, stop_process
+from payload_id.ros.processes import node_command, node_env, param_args, simulator_stop, stop_process
 
 __all__ = ["DemoResult", "default_method", "register", "run_demo"]
 
@@ -216,8 +216,6 @@ def _log_tail(path: Path, lines: int = 15) -> str:
 
 def run_demo(args: argparse.Namespace, out: Any = None) -> DemoResult:
     """Run the two-process demo with the options of :func:`register`; print to ``out``."""
-    import re
-
     from payload_id.config import find_msg_config, load_params_file
     from payload_id.nodes.samples import (
         CONTROL_TOPIC_TYPES,
@@ -428,12 +426,10 @@ def run_demo(args: argparse.Namespace, out: Any = None) -> DemoResult:
     result.method, result.compare = method, compare
     sim_log = (logdir / "simulator.log").read_text(errors="replace") \
         if (logdir / "simulator.log").exists() else ""
-    m = re.search(r"stopped after (\d+) steps.*?real-time factor ([\d.]+)", sim_log)
-    if m:
-        result.sim_steps, result.sim_rtf = int(m.group(1)), float(m.group(2))
-    else:
-        m = re.search(r"stopped after (\d+) steps", sim_log)
-        result.sim_steps = int(m.group(1)) if m else None
+    steps, rtf = simulator_stop(sim_log)
+    result.sim_steps = steps
+    if rtf is not None:
+        result.sim_rtf = rtf
     _summary(result, method, args, say)
     if _ok(result):
         shutil.rmtree(logdir, ignore_errors=True)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import os
 import random
-import re
 import signal
 import subprocess
 import sys
@@ -32,7 +31,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import pytest
 
-from payload_id.ros.processes import node_command, node_env, param_args, rss_kb, stop_process
+from payload_id.ros.processes import node_command, node_env, param_args, rss_kb, simulator_stop, stop_process
 
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_FULL = ROOT / "msg_configs" / "paper_full_states.yaml"
@@ -203,9 +202,9 @@ class ProcessGroup:
 
 def simulator_steps(log: str) -> int:
     """Steps the simulator made, from its ``stopped after N steps`` log line."""
-    m = re.search(r"stopped after (\d+) steps", log)
-    assert m, f"no 'stopped after N steps' in the simulator log:\n{log[-3000:]}"
-    return int(m.group(1))
+    steps, _ = simulator_stop(log)
+    assert steps is not None, f"no 'stopped after N steps' in the simulator log:\n{log[-3000:]}"
+    return steps
 
 
 __all__ = ["CLI", "EXIT_TIMEOUT_S", "PARAMS_FULL", "PARAMS_STRAIN",

@@ -8,6 +8,7 @@ arguments that keep ROS 2 static typing, a bounded stop, and the /proc readings 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -99,3 +100,16 @@ def cpu_seconds(pid: int) -> float | None:
 
 __all__ = ["NODE_MODULE", "SOURCE_ROOT", "cpu_seconds", "node_command", "node_env",
            "param_args", "rss_kb", "stop_process"]
+
+
+_STOPPED = re.compile(r"stopped after (\d+) steps(?:.*?real-time factor ([\d.]+))?")
+
+
+def simulator_stop(log: str) -> tuple[int | None, float | None]:
+    """(steps, achieved real-time factor) from the simulator's last ``stopped after N steps
+    ... real-time factor R`` log line (payload_id.ros.executables); None where absent."""
+    found = _STOPPED.findall(log)
+    if not found:
+        return None, None
+    steps, rtf = found[-1]
+    return int(steps), (float(rtf) if rtf else None)
