@@ -716,13 +716,21 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
     return out
 
 
+SMALL_HANKEL = (5, 8)   # (alpha, beta) of the small-Hankel variant in the 3x budget split
+
+
 def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str, Any]:
     """What a 3x speed-up over SRIM would have to fit into, measured on one noise-free paper
     window, round-robin: SRIM's realization alone, the shared back end alone (on SRIM's
     realization: the same 6-state A, C as ours), both together, and the whole paper chain.
     ``needed_ms`` = (SRIM + back end) / 3; ``left_ms`` = what would remain of it for our
-    validation, OKID and ERA once the back end every method shares is paid."""
+    validation, OKID and ERA once the back end every method shares is paid; ``floor_ms`` = the
+    back end + the OKID least squares + the ERA Hankel SVD alone, the part of the paper chain no
+    implementation of it avoids."""
     from payload_id.identification import identify
+    from payload_id.identification.era import hankel
+    from payload_id.identification.okid import observer_regressor, okid
+    from payload_id.model import PAPER_PLANT
 
     w = _windows(_record(full, "paper", 1.8), 1.8, 0.0, [0])[0]
     u, ys, ysc = alts._scaled(w)
@@ -735,16 +743,34 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
 
     a, _, c, _ = realize()
     cfg = _config(full, "paper")
+    # the paper chain's two unavoidable factorizations, on this window's own matrices: the
+    # OKID least squares (Eq. 26) and the SVD of the alpha x beta block Hankel matrix (Eq. 31)
+    p, df = cfg.observer_order_used, cfg.direct_feedthrough
+    regressor = observer_regressor(u, ys, p, df).T
+    target = ys[:, p:].T
+    markov = okid(u, ys, p, cfg.era_alpha + cfg.era_beta + 2, direct_feedthrough=df).markov
+    h0 = hankel(markov, cfg.era_alpha, cfg.era_beta)
+    # the one way to shrink the SVD: a smaller Hankel matrix (the paper's 5 x 5, widened to
+    # beta = 8 so that order 6 and the gap above it exist with one input)
+    small = cfg.replace(era_alpha=SMALL_HANKEL[0], era_beta=SMALL_HANKEL[1])
+    mass_err = {name: _pct(identify(w, c).mass, PAPER_PLANT.payload_mass)
+                for name, c in (("paper_chain", cfg), ("paper_chain_small_hankel", small))}
     timed = time_round_robin({
         "srim_realization": realize,
         "back_end": lambda: alts._finish(a, c, ysc),
         "srim_total": lambda: alts.mdof_system(w, **options),
-        "paper_chain": lambda: identify(w, cfg)}, max(plan.repeats, 15))
+        "paper_chain": lambda: identify(w, cfg),
+        "okid_least_squares": lambda: np.linalg.lstsq(regressor, target, rcond=None),
+        "era_svd": lambda: np.linalg.svd(h0, full_matrices=False),
+        "paper_chain_small_hankel": lambda: identify(w, small)}, max(plan.repeats, 15))
     med = {k: v["stats"]["median_ms"] for k, v in timed.items()}
     needed = med["srim_total"] / TARGET_SRIM_SPEEDUP
+    floor = med["back_end"] + med["okid_least_squares"] + med["era_svd"]
     return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": "paper, noise 0",
             "time": {k: v["stats"] for k, v in timed.items()},
-            "needed_ms": needed, "left_ms": needed - med["back_end"]}
+            "hankel_shape": list(h0.shape), "regressor_shape": list(regressor.shape),
+            "needed_ms": needed, "left_ms": needed - med["back_end"],
+            "floor_ms": floor, "small_hankel": list(SMALL_HANKEL), "mass_err_pct": mass_err}
 
 
 def _err_text(e: Any) -> str:
@@ -1326,13 +1352,17 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
         if sp and "error" not in sp:
             back = sp["time"]["back_end"]["median_ms"]
             if sp["left_ms"] > 0:
-                parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
-                             f"ms for the whole paper chain, {_f(back)} ms of it for the back "
-                             "end every method shares")
+                text = (f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
+                        f"ms for the whole paper chain, {_f(back)} ms of it for the back "
+                        "end every method shares")
             else:
-                parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
-                             f"ms for the whole paper chain, less than the {_f(back)} ms of the "
-                             "back end every method shares")
+                text = (f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
+                        f"ms for the whole paper chain, less than the {_f(back)} ms of the "
+                        "back end every method shares")
+            if "floor_ms" in sp:
+                text += (f"; the back end with the OKID least squares and the ERA Hankel SVD "
+                         f"alone take {_f(sp['floor_ms'])} ms")
+            parts.append(text)
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "
@@ -1698,7 +1728,11 @@ def render_markdown(r: dict[str, Any]) -> str:
                  _ms(tm["back_end"])],
                 ["SRIM total (realization + back end)", _ms(tm["srim_total"])],
                 ["payload_id paper chain (validation, OKID, ERA, back end, checks)",
-                 _ms(tm["paper_chain"])]])
+                 _ms(tm["paper_chain"])]]
+                + ([[f"of it: the OKID least squares alone ({' x '.join(map(str, sp['regressor_shape']))}"
+                     " regressor)", _ms(tm["okid_least_squares"])],
+                    [f"of it: the ERA Hankel SVD alone ({' x '.join(map(str, sp['hankel_shape']))})",
+                     _ms(tm["era_svd"])]] if "era_svd" in tm else []))
             L.append("")
             ours_front = tm["paper_chain"]["median_ms"] - tm["back_end"]["median_ms"]
             if sp["left_ms"] > 0:
@@ -1712,6 +1746,21 @@ def render_markdown(r: dict[str, Any]) -> str:
             L.append(f"3x faster than SRIM means the paper chain in {_f(sp['needed_ms'])} ms; "
                      f"{budget}. Under noise the question does not arise: no SRIM "
                      "configuration reaches the modal stage's accuracy (tables above).")
+            if "floor_ms" in sp:
+                verdict = ("more than" if sp["floor_ms"] > sp["needed_ms"] else "within")
+                al, be = sp["small_hankel"]
+                err = sp["mass_err_pct"]
+                small_ms = tm["paper_chain_small_hankel"]["median_ms"]
+                L.append("")
+                L.append(f"The part of the paper chain that no implementation avoids, the back "
+                         f"end, the OKID least squares and the SVD of the alpha = beta = 40 "
+                         f"Hankel matrix, takes {_f(sp['floor_ms'])} ms by itself: {verdict} the "
+                         f"{_f(sp['needed_ms'])} ms budget. The one way to shrink the SVD is a "
+                         f"smaller Hankel matrix: with alpha = {al}, beta = {be} (the paper's "
+                         f"5 x 5, widened so that order 6 exists with one input) the chain takes "
+                         f"{_f(small_ms)} ms ({_f(tm['srim_total']['median_ms'] / small_ms)}x "
+                         f"SRIM's speed) and its noise-free mass error is {_f(err['paper_chain_small_hankel'])} % "
+                         f"(alpha = beta = 40: {_f(err['paper_chain'])} %).")
             L.append("")
         md = alt.get("mdof_defaults")
         if md:

@@ -79,9 +79,14 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         assert "What 3x would have to fit into" in (quick_report[0] / "bench.md").read_text()
         sp = alt["split"]
         tm = {k: v["median_ms"] for k, v in sp["time"].items()}
-        assert set(tm) == {"srim_realization", "back_end", "srim_total", "paper_chain"}
+        assert set(tm) == {"srim_realization", "back_end", "srim_total", "paper_chain",
+                           "okid_least_squares", "era_svd", "paper_chain_small_hankel"}
+        assert set(sp["mass_err_pct"]) == {"paper_chain", "paper_chain_small_hankel"}
         assert sp["needed_ms"] == pytest.approx(tm["srim_total"] / 3)
         assert sp["left_ms"] == pytest.approx(sp["needed_ms"] - tm["back_end"])
+        assert sp["floor_ms"] == pytest.approx(
+            tm["back_end"] + tm["okid_least_squares"] + tm["era_svd"])
+        assert sp["hankel_shape"] == [6 * 40, 40]   # alpha m x beta r, full-state sensors
     streaming = report["streaming"]
     assert streaming["step_costs"]["plant_step_us_linear"] > 0
     dds = streaming["dds"]
