@@ -261,3 +261,73 @@ def test_estimate_stores_only_a_physical_payload():
         assert est.status == ERROR and "physically inconsistent estimate" in est.reasons[0]
         assert np.isnan(est.mass) and np.isnan(est.inertia)
         assert np.all(np.isnan(est.covariance))  # no covariance of a withheld estimate
+
+
+def test_observer_order_check_applies_to_the_paper_chain_only():
+    """The paper's single sinusoid is persistently exciting of order 2 only: with p = 4 the
+    paper chain refuses the window (naming the order), and the methods without an observer
+    (check_window(observer=False)) accept the same window, since only the OKID regressor
+    needs p input lags."""
+    from payload_id.identification.estimate import Estimate
+    from payload_id.identification.pipeline import check_window
+
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s, observer_order=4)
+    est = Estimate(method="paper")
+    assert check_window(w, cfg, est) is None
+    assert est.status == ERROR and "persistently exciting of order 4" in est.reasons[0]
+    est = Estimate(method="modal")
+    assert check_window(w, cfg, est, observer=False) == pytest.approx(1e-3)
+    assert est.status == OK and est.quality["input_persistency"] == 1.0
+    # the paper chain with the same p reports it too; the modal method identifies the window
+    assert identify(w, cfg).status == ERROR
+    est = identify(w, cfg.replace(method="modal"))
+    assert est.status == OK and est.mass == pytest.approx(100.0, rel=1e-6)
+
+
+def test_dead_and_clipped_channels_found_from_one_scan_of_the_extremes():
+    """A constant channel and a clipped one are named (the dead test and the saturation scan
+    share the row's max/min)."""
+    from payload_id.identification.pipeline import saturation
+
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s)
+    y = w.y.copy()
+    top = np.quantile(y[1], 0.9)
+    y[1] = np.minimum(y[1], top)                        # eta_1 clipped at its 90 % quantile
+    est = identify(Window(w.t, w.tau, y, w.channels), cfg)
+    n_clipped = int(np.count_nonzero(y[1] == top))
+    assert est.status == ERROR and "saturated" in est.reasons[0] and "eta_1" in est.reasons[0]
+    longest, value = saturation(y[1])
+    assert value == top and 0 < longest <= n_clipped
+    assert saturation(y[1], extremes=(y[1].max(), y[1].min())) == (longest, value)
+    y = w.y.copy()
+    y[3] = 0.25
+    est = identify(Window(w.t, w.tau, y, w.channels), cfg)
+    assert est.status == ERROR and "dead (constant) channel(s) ['theta_dot']" in est.reasons[0]
+
+
+def test_realize_is_the_chain_identify_runs():
+    """pipeline.realize is what identify uses: the realization's eigenvalues are the identified
+    ones; a window too short for the observer least squares gives an ERROR naming OKID."""
+    from payload_id.identification.estimate import Estimate
+    from payload_id.identification.pipeline import realize
+
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s)
+    est = Estimate(method="paper")
+    r = realize(w, cfg, est)
+    assert r is not None and r.era.order == 6
+    assert np.sqrt(np.mean(r.ys**2, axis=1)) == pytest.approx(np.ones(6))
+    lam = np.sort_complex(np.log(np.linalg.eigvals(r.era.a)) / 1e-3)
+    ident = identify(w, cfg)
+    got = np.sort_complex(np.array([m.eigenvalue for m in ident.modes]))
+    flex = lam[np.abs(lam) > 2.0]
+    assert np.abs(flex[flex.imag > 0] - got[got.imag > 0]).max() < 1e-9 * np.abs(flex).max()
+    short = Window(w.t[:6], w.tau[:6], w.y[:, :6], w.channels)
+    est = Estimate(method="paper")
+    assert realize(short, cfg, est) is None
+    assert est.status == ERROR and est.reasons[0].startswith("OKID failed: too few samples")

@@ -71,31 +71,24 @@ class ReproduceResult:
 # the paper chain's internals (OKID prediction error, singular values, realization)
 # --------------------------------------------------------------------------------------------
 def paper_chain_details(window, config) -> dict[str, Any]:
-    """OKID/ERA of the paper chain on ``window`` exactly as :func:`pipeline.identify` runs them
-    (unit-RMS scaling, observer order, alpha = beta = 40, order choice), plus the one-step
-    prediction error of the observer model in physical units and the realization."""
-    from payload_id.identification.era import era
+    """OKID/ERA of the paper chain on ``window`` as :func:`pipeline.identify` runs them
+    (:func:`pipeline.realize`), plus the one-step prediction error of the observer model in
+    physical units. Raises ValueError with the chain's reason when it cannot realize."""
     from payload_id.identification.estimate import Estimate
-    from payload_id.identification.okid import observer_regressor, okid
-    from payload_id.identification.pipeline import choose_order
+    from payload_id.identification.okid import observer_regressor
+    from payload_id.identification.pipeline import realize
 
-    y_scale = np.sqrt(np.mean(window.y**2, axis=1))
-    u_scale = float(np.sqrt(np.mean(window.tau**2)))
-    u = window.tau[None, :] / u_scale
-    ys = window.y / y_scale[:, None]
-    p = config.observer_order_used
-    df = config.direct_feedthrough
-    ok = okid(u, ys, p, config.era_alpha + config.era_beta + 2, direct_feedthrough=df)
-    blocks = ok.observer_markov if df else ok.observer_markov[1:]
-    ybar = np.hstack(blocks)
-    V = observer_regressor(u, ys, p, df)
-    resid = (ys[:, p:] - ybar @ V) * y_scale[:, None]
     est = Estimate()
-    order = config.order or choose_order(ok.markov, config, est)
-    real = era(ok.markov, config.era_alpha, config.era_beta, order=order)
-    return {"okid": ok, "residual": resid, "t_residual": window.t[p:], "order": order,
-            "singular_values": real.singular_values, "realization": real,
-            "y_scale": y_scale, "u_scale": u_scale}
+    r = realize(window, config, est)
+    if r is None:
+        raise ValueError("; ".join(est.reasons))
+    p, df = r.okid.observer_order, config.direct_feedthrough
+    blocks = r.okid.observer_markov if df else r.okid.observer_markov[1:]
+    resid = (r.ys[:, p:] - np.hstack(blocks) @ observer_regressor(r.u, r.ys, p, df)) \
+        * r.y_scale[:, None]
+    return {"okid": r.okid, "residual": resid, "t_residual": window.t[p:],
+            "order": r.era.order, "singular_values": r.era.singular_values,
+            "realization": r.era, "y_scale": r.y_scale, "u_scale": r.u_scale}
 
 
 def simulate_realization(real, tau: np.ndarray, y_scale: np.ndarray, u_scale: float) -> np.ndarray:

@@ -543,7 +543,7 @@ def identify_baseline(window, config, method: str, settings=None):
     if settings is None:
         settings = default_settings(method, config.sensors)
     est = Estimate(method=method)
-    dt = check_window(window, config.replace(observer_order=1), est)
+    dt = check_window(window, config, est, observer=False)
     if dt is None:
         return est
     try:

@@ -12,10 +12,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from payload_id.identification.era import era, select_order
+from payload_id.identification.era import EraResult, era, select_order
 from payload_id.identification.estimate import ERROR, WARN, Estimate, IdentificationError
 from payload_id.identification.modal import extract_modes
-from payload_id.identification.okid import okid
+from payload_id.identification.okid import OkidResult, okid
 from payload_id.identification.payload import payload_equations, solve_payload
 from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.parameters import PlantParameters
@@ -141,11 +141,13 @@ SATURATION_MIN_SAMPLES = 20
 SATURATION_FRACTION = 0.005
 
 
-def saturation(row: np.ndarray, at_least: int = 1) -> tuple[int, float]:
+def saturation(row: np.ndarray, at_least: int = 1,
+               extremes: tuple[float, float] | None = None) -> tuple[int, float]:
     """(longest run of consecutive samples exactly at the row's maximum or minimum, that value);
-    (0, nan) when fewer than ``at_least`` samples sit at either extreme (the cheap common case)."""
+    (0, nan) when fewer than ``at_least`` samples sit at either extreme (the cheap common case).
+    ``extremes``: the row's (max, min) when already known."""
     best, value = 0, math.nan
-    for v in (row.max(), row.min()):
+    for v in (extremes if extremes is not None else (row.max(), row.min())):
         hit = row == v
         if np.count_nonzero(hit) < at_least:
             continue
@@ -158,8 +160,15 @@ def saturation(row: np.ndarray, at_least: int = 1) -> tuple[int, float]:
     return best, value
 
 
-def check_window(window: Window, config: IdentifierConfig, est: Estimate) -> float | None:
-    """Validate a window; flags ``est`` and returns None when it cannot be identified, else dt."""
+def check_window(window: Window, config: IdentifierConfig, est: Estimate,
+                 observer: bool = True) -> float | None:
+    """Validate a window; flags ``est`` and returns None when it cannot be identified, else dt.
+
+    ``observer``: the sample count and the torque's persistency of excitation are checked for
+    the OKID regressor of ``config.observer_order_used`` (the paper chain). The methods without
+    an OKID observer (modal, ml, the baselines) pass False: both are checked as for observer
+    order 1, i.e. the torque need only be non-zero (and not a pure exponential when the sensors
+    have direct feedthrough), and the window must hold the ERA's alpha + beta + 2 samples."""
     if tuple(window.channels) != tuple(config.sensors.names):
         raise IdentificationError(
             f"window channels {list(window.channels)} do not match the configured sensors "
@@ -183,7 +192,7 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate) -> flo
         est.flag(ERROR, f"non-finite samples (NaN/inf) in {rows}: "
                  f"{int(bad.sum() + (~np.isfinite(window.tau)).sum())} values")
         return None
-    p = config.observer_order_used
+    p = config.observer_order_used if observer else 1
     need = p + 1 + (1 + p * (1 + len(config.sensors)))
     need = max(need, config.era_alpha + config.era_beta + 2)
     if K < need:
@@ -200,14 +209,15 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate) -> flo
     if tau_rms == 0.0:
         est.flag(ERROR, "no excitation: the torque is zero over the whole window")
         return None
-    dead = [n for n, row in zip(config.sensors.names, window.y) if np.ptp(row) == 0.0]
+    y_max, y_min = window.y.max(axis=1), window.y.min(axis=1)
+    dead = [n for n, hi, lo in zip(config.sensors.names, y_max, y_min) if hi == lo]
     if dead:
         est.flag(ERROR, f"dead (constant) channel(s) {dead}")
         return None
     # the torque is not checked: a commanded input may be piecewise constant (PRBS, steps)
     limit = max(SATURATION_MIN_SAMPLES, int(math.ceil(SATURATION_FRACTION * K)))
-    clipped = [f"{n} ({k} samples at {v:.6g})" for n, (k, v) in
-               zip(config.sensors.names, (saturation(row, limit) for row in window.y))
+    runs = (saturation(row, limit, (hi, lo)) for row, hi, lo in zip(window.y, y_max, y_min))
+    clipped = [f"{n} ({k} samples at {v:.6g})" for n, (k, v) in zip(config.sensors.names, runs)
                if k >= limit]
     if clipped:
         est.flag(ERROR, "saturated (clipped) channel(s): " + ", ".join(clipped)
@@ -251,6 +261,47 @@ def choose_order(markov: np.ndarray, config: IdentifierConfig, est: Estimate,
     return best
 
 
+@dataclass(frozen=True)
+class PaperRealization:
+    """OKID (Eq. 20-29) and ERA (Eq. 30-36) of the paper chain on a window: the scaled data
+    they saw (torque and every channel divided by its RMS, ``u`` (1, K), ``ys`` (m, K)), the
+    scales, the observer identification and the realization (in scaled units: C times
+    ``y_scale`` is the physical output matrix)."""
+
+    u: np.ndarray
+    ys: np.ndarray
+    u_scale: float
+    y_scale: np.ndarray
+    okid: OkidResult
+    era: EraResult
+
+
+def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRealization | None:
+    """The paper chain up to the realization, on a window ``check_window`` accepted: scale every
+    channel to unit RMS (strain ~1e-5 beside theta ~1e-1) for the least squares, OKID with the
+    config's observer order, ERA with alpha x beta blocks and the order from
+    :func:`choose_order` (one Hankel SVD). Flags ``est`` (ERROR) and returns None on failure."""
+    y_scale = np.sqrt(np.mean(window.y**2, axis=1))
+    u_scale = float(np.sqrt(np.mean(window.tau**2)))
+    u = window.tau[None, :] / u_scale
+    ys = window.y / y_scale[:, None]
+    n_markov = config.era_alpha + config.era_beta + 2
+    try:
+        ok = okid(u, ys, config.observer_order_used, n_markov,
+                  direct_feedthrough=config.direct_feedthrough)
+    except ValueError as exc:
+        est.flag(ERROR, f"OKID failed: {exc}")
+        return None
+    est.quality["okid_fit"] = ok.fit
+    try:
+        real = era(ok.markov, config.era_alpha, config.era_beta,
+                   order=config.order or (lambda sv: choose_order(ok.markov, config, est, sv)))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        est.flag(ERROR, f"ERA failed: {exc}")
+        return None
+    return PaperRealization(u, ys, u_scale, y_scale, ok, real)
+
+
 def identify(window: Window, config: IdentifierConfig) -> Estimate:
     """Identify the payload (m_e, J_e) from one window. Never returns a silent wrong answer:
     the Estimate's status is ERROR (with NaN values) or WARN with the reasons when in doubt."""
@@ -266,28 +317,13 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
         return est
     model = config.model
     cd, cv, ca = config.sensors.output_matrices(model)
-    # scale every channel to unit RMS (strain ~1e-5 beside theta ~1e-1) for the least squares
-    y_scale = np.sqrt(np.mean(window.y**2, axis=1))
-    u_scale = est.quality["tau_rms"]
-    u = window.tau[None, :] / u_scale
-    ys = window.y / y_scale[:, None]
-    n_markov = config.era_alpha + config.era_beta + 2
-    try:
-        ok = okid(u, ys, config.observer_order_used, n_markov,
-                  direct_feedthrough=config.direct_feedthrough)
-    except ValueError as exc:
-        est.flag(ERROR, f"OKID failed: {exc}")
+    realization = realize(window, config, est)
+    if realization is None:
         return est
-    est.quality["okid_fit"] = ok.fit
-    try:
-        real = era(ok.markov, config.era_alpha, config.era_beta,
-                   order=config.order or (lambda sv: choose_order(ok.markov, config, est, sv)))
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        est.flag(ERROR, f"ERA failed: {exc}")
-        return est
+    real = realization.era
     est.singular_values, est.order = real.singular_values, real.order
     est.quality["sv_gap"] = real.gap
-    c_phys = real.c * y_scale[:, None]
+    c_phys = real.c * realization.y_scale[:, None]
     modes = extract_modes(real.a, c_phys, dt, cd, cv, ca, config.rigid_frequency, b=real.b)
     est.modes = modes
     flexible = [m for m in modes if not m.rigid and not m.notes]

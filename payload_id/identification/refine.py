@@ -461,13 +461,11 @@ def identify_ml(window, config, start=None):
 
     t0 = time.perf_counter()
     est = Estimate(method="ml")
-    # the window checks of the paper chain; its persistency-of-excitation test is about the
-    # OKID regressor (observer order p), not these methods: check with p = 1
-    dt = check_window(window, config.replace(observer_order=1), est)
+    dt = check_window(window, config, est, observer=False)
     if dt is None:
         return est
     if start is None:
-        start = identify_modal(window, config)
+        start = identify_modal(window, config, checked_dt=dt)
     if not (math.isfinite(start.mass) and math.isfinite(start.inertia)):
         est.flag(ERROR, "no start for the maximum-likelihood fit: " + "; ".join(start.reasons))
         return est

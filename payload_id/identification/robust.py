@@ -825,18 +825,25 @@ def _stat_tests_apply(noise_rel: float, floor: float) -> bool:
     return noise_rel > floor
 
 
-def identify_modal(window, config):
-    """``identify(window, config)`` for ``method="modal"``: see the module docstring."""
+def identify_modal(window, config, checked_dt: float | None = None):
+    """``identify(window, config)`` for ``method="modal"``: see the module docstring.
+
+    ``checked_dt``: the window's sample time when the caller (the ML stage) has already run
+    ``check_window`` on it; the checks are then not repeated and only their bookkeeping
+    (sample count, time span) is copied."""
     from payload_id.identification.estimate import ERROR, Estimate
     from payload_id.identification.pipeline import check_window
 
     t0 = time.perf_counter()
     est = Estimate(method="modal")
-    # the window checks of the paper chain; its persistency-of-excitation test is about the
-    # OKID regressor (observer order p), not these methods: check with p = 1
-    dt = check_window(window, config.replace(observer_order=1), est)
-    if dt is None:
-        return est
+    if checked_dt is None:
+        dt = check_window(window, config, est, observer=False)
+        if dt is None:
+            return est
+    else:
+        dt = checked_dt
+        est.n_samples = window.n_samples
+        est.t_start, est.t_end = float(window.t[0]), float(window.t[-1])
     model = output_error_model(config.plant, config.sensors, dt)
     mode = int(option(config, "modal_mode", 1))
     if not 1 <= mode < model.n_dof:
