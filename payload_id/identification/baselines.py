@@ -535,7 +535,14 @@ def fit_baseline(method: str, reg: Regression, settings) -> BaselineFit:
 
 def identify_baseline(window, config, method: str, settings=None):
     """``identify``-like entry point: an :class:`~payload_id.identification.Estimate` from the
-    baseline ``method`` ("rls", "apsa", "batch_ls") with ``settings`` (default: tuned)."""
+    baseline ``method`` ("rls", "apsa", "batch_ls") with ``settings`` (default: tuned).
+
+    The status is not judged from the covariance (``Estimate.flag_uncertainty``), unlike the
+    paper, modal and ML methods: the equation-error covariance of batch LS and RLS ignores the
+    noisy regressors and the filtered residual's colour, and on the Monte Carlo windows it
+    understates the actual error 4-15x at 20 % noise (relative SD <= 1.1 %, far below the 5 %
+    WARN threshold, with errors of 3-5 %), so a status from it would vouch for estimates it
+    cannot judge. APSA has none. The window checks and the physical-payload check apply."""
     from payload_id.identification.estimate import ERROR, Estimate
     from payload_id.identification.pipeline import check_window
 

@@ -115,6 +115,9 @@ class OutputErrorModel:
         self.n_out = len(sensors)
         self._cache_key: tuple | None = None
         self._cache_val = None
+        #: quantities that depend on the model only, computed once by their users (the modal
+        #: stage's start grid, its periodogram tapers per window length)
+        self.derived: dict = {}
 
     @property
     def n_states(self) -> int:

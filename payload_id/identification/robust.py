@@ -484,9 +484,6 @@ def _omega_band(model: OutputErrorModel, j: int, rigid_frequency: float) -> tupl
     return max(lo * 0.98, rigid_frequency), hi * 1.02
 
 
-_PERIODOGRAM_CACHE: dict = {}   # (K, nfft, dt) -> (Hann taper, frequency grid [rad/s])
-
-
 def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
     """Peak of the weighted residual periodogram after the rigid + quasi-static fit."""
     om = np.zeros(model.n_dof)
@@ -495,13 +492,13 @@ def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
     res = (y.T - basis.b @ coef).T * w[:, None]
     K = u.size
     nfft = 1 << int(math.ceil(math.log2(8 * K)))
-    key = (K, nfft, float(model.dt))
-    taper_freq = _PERIODOGRAM_CACHE.get(key)
+    tapers = model.derived.setdefault("periodogram", {})  # (K, nfft) -> (Hann taper, rad/s)
+    taper_freq = tapers.get((K, nfft))
     if taper_freq is None:
-        if len(_PERIODOGRAM_CACHE) > 16:
-            _PERIODOGRAM_CACHE.clear()
-        taper_freq = _PERIODOGRAM_CACHE[key] = (np.hanning(K)[None, :],
-                                                2 * np.pi * np.fft.rfftfreq(nfft, model.dt))
+        if len(tapers) > 16:
+            tapers.clear()
+        taper_freq = tapers[(K, nfft)] = (np.hanning(K)[None, :],
+                                          2 * np.pi * np.fft.rfftfreq(nfft, model.dt))
     taper, freq = taper_freq
     spec = np.abs(np.fft.rfft(res * taper, n=nfft, axis=1)) ** 2
     p = spec.sum(axis=0)
@@ -730,14 +727,10 @@ def _start_on_frequency_curve(model: OutputErrorModel, mode: int, w_hat: float, 
     ratios = 10.0 ** np.linspace(-4.0, 4.0, 25)
     scales = 10.0 ** np.linspace(-5.0, 6.0, 45)
     # the grid's frequencies depend on the model only: computed once per model
-    grid = getattr(model, "_start_grid", None)
+    grid = model.derived.get("start_grid")
     if grid is None:
         th = np.array([[m_ref * s, j_ref * r * s] for r in ratios for s in scales])
-        grid = (th, _frequencies_batch(model, th))
-        try:
-            model._start_grid = grid
-        except AttributeError:  # a model without an instance dict: no cache
-            pass
+        grid = model.derived["start_grid"] = (th, _frequencies_batch(model, th))
     wg = grid[1][:, mode].reshape(len(ratios), len(scales))
     cands = []
     for i, r in enumerate(ratios):
