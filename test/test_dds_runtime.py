@@ -639,22 +639,19 @@ def test_flow_control_bounds_the_unconsumed_backlog_of_a_starved_consumer(dds_en
             rt.close()
 
 
-def test_simulator_start_waits_until_every_output_topic_stopped_matching(dds_env, monkeypatch):
+def test_simulator_start_waits_until_every_output_topic_stopped_matching(dds_env):
     """wait_for_subscribers counts the measurement topics, but a subscriber's other readers
     (a recorder's payload/truth) match one by one, later. The first step waits until no output
-    topic's matched count changed for DISCOVERY_QUIET_S, so a truth reader created after the
-    joint_states reader has matched still receives the first sample (seen in CI: a recorder
-    missed truth stamps 0-2 ms at real_time_factor 5). The quiet time is raised to 1 s here so
-    a busy machine cannot make the test pass or fail by its timing."""
+    topic's matched count changed for the simulator's discovery_quiet, so a truth reader created
+    after the joint_states reader has matched still receives the first sample (seen in CI: a
+    recorder missed truth stamps 0-2 ms at real_time_factor 5). The quiet time is raised to
+    1 s here so a busy machine cannot make the test pass or fail by its timing."""
     from payload_id.nodes.samples import TOPIC_TRUTH, Publication
-    from payload_id.ros import runtime as host
     from payload_id.ros.runtime import host_simulator
-
-    monkeypatch.setattr(host, "DISCOVERY_QUIET_S", 1.0)
 
     class Sim(_FastSim):
         OUTPUT_TOPICS = (TOPIC_JOINT_STATES, TOPIC_TRUTH)
-        wait_for_subscribers, wait_timeout = 1, 10.0
+        wait_for_subscribers, wait_timeout, discovery_quiet = 1, 10.0, 1.0
 
         def step(self):
             (joint,) = super().step()

@@ -267,6 +267,7 @@ def test_mismatched_sensor_configuration_is_rejected_with_reason(plain_run):
     (IdentifierNode, {"trigger": "sometimes"}, "trigger"),
     (IdentifierNode, {"window": 0.001}, "window"),  # 1 sample
     (IdentifierNode, {"identification.era_alpha": 0}, "identification.era_alpha"),
+    (SimulatorNode, {"discovery_quiet": -0.1}, "discovery_quiet"),
 ])
 def test_invalid_parameter_raises_naming_it(node_cls, params, name):
     with pytest.raises(ParameterError) as info:
@@ -276,6 +277,13 @@ def test_invalid_parameter_raises_naming_it(node_cls, params, name):
 
 
 # --- the simulator's messages --------------------------------------------------------------------
+
+
+def test_discovery_quiet_parameter_reaches_the_start_up_wait():
+    from payload_id.ros.runtime import DISCOVERY_QUIET_S
+
+    assert SimulatorNode({"linear": True}).discovery_quiet == DISCOVERY_QUIET_S
+    assert SimulatorNode({"linear": True, "discovery_quiet": 2.5}).discovery_quiet == 2.5
 
 
 def test_message_slots_and_stamps():

@@ -111,9 +111,15 @@ SIMULATOR_OWN_PARAMETERS = [
                   "before the first step, wait until joint_states and link_states each have "
                   "this many subscribers, and a progress-reporting identifier among them is "
                   "ready, and no output topic's matched-subscriber count has changed for "
-                  "0.1 s (DISCOVERY_QUIET_S) "
+                  "discovery_quiet seconds "
                   "(0 = do not wait); set it when the identifier or a recorder must see the "
                   "first sample (demo, tests, launch files)", 0, 1000),
+    ParameterSpec("discovery_quiet", 0.1,
+                  "wait_for_subscribers > 0: the output topics' matched-subscriber counts must "
+                  "have been unchanged this long [s] before the first step (a subscriber's "
+                  "readers match one by one; raise it on a slow or busy network so that a "
+                  "recorder's later readers, e.g. payload/truth, also get the first sample)",
+                  0.0, 60.0),
     ParameterSpec("wait_timeout", 30.0,
                   "longest wait [s] for wait_for_subscribers (then start anyway) and for a "
                   "flow-controlled consumer that makes no progress (then stop waiting for it)",
@@ -253,6 +259,7 @@ class SimulatorNode:
         self.ack_every: int = p["ack_every"]
         self.wait_for_subscribers: int = p["wait_for_subscribers"]
         self.wait_timeout: float = p["wait_timeout"]
+        self.discovery_quiet: float = p["discovery_quiet"]
         self.max_backlog: int = p["max_backlog"]
         self.linear: bool = p["linear"]
         self.frame_id: str = p["frame_id"]

@@ -72,9 +72,10 @@ WAIT_POLL_S = 0.01
 #: the simulator's writers too, so not even the first sample is treated as history).
 SETTLE_S = 0.5
 #: Simulator start-up: the matched-subscriber counts of *every* output topic must have been
-#: unchanged this long [s] before the first step. A subscriber's readers match one by one
-#: (SEDP), so a recorder matched on joint_states may match payload/truth a few ms later; at a
-#: high real_time_factor its first truth samples would otherwise go out before it listens.
+#: unchanged this long [s] before the first step (default of the simulator's
+#: ``discovery_quiet`` parameter). A subscriber's readers match one by one (SEDP), so a
+#: recorder matched on joint_states may match payload/truth a few ms later; at a high
+#: real_time_factor its first truth samples would otherwise go out before it listens.
 DISCOVERY_QUIET_S = 0.1
 
 
@@ -325,8 +326,9 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
       signals work) until joint_states and link_states each have n matched subscribers, then
       up to :data:`SETTLE_S` for a progress-reporting consumer to say it is ready, and
       until no output topic has gained or lost a matched subscriber for
-      :data:`DISCOVERY_QUIET_S` (the other readers of those subscribers have matched too; a
-      subscriber that creates a reader later than that still misses the first samples).
+      ``node.discovery_quiet`` s (default :data:`DISCOVERY_QUIET_S`; the other readers of those
+      subscribers have matched too; a subscriber that creates a reader later than that still
+      misses the first samples).
     - ``real_time_factor > 0``: step k is due at ``k * period_s / real_time_factor`` wall
       seconds after the first; a timer (period ``max(period_s / rtf, MIN_TICK_S)``) publishes
       every due step, so the average rate is exact; behind by more than
@@ -344,6 +346,7 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
     ack_every = int(getattr(node, "ack_every", 100))
     wait_count = int(getattr(node, "wait_for_subscribers", 0))
     wait_timeout = float(getattr(node, "wait_timeout", 30.0))
+    quiet_s = float(getattr(node, "discovery_quiet", DISCOVERY_QUIET_S))
     flow = _FlowControl(runtime, getattr(node, "max_backlog", DEFAULT_MAX_BACKLOG),
                         period_s * 1e9, wait_timeout)
     outputs = _Outputs(runtime, list(node.OUTPUT_TOPICS))
@@ -445,7 +448,7 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             if all_counts != wait["all_counts"]:
                 wait["all_counts"], wait["changed_at"] = all_counts, now
                 wait["changes"] += 1
-            ready = (matched and now - wait["changed_at"] >= DISCOVERY_QUIET_S
+            ready = (matched and now - wait["changed_at"] >= quiet_s
                      and (flow.max_backlog <= 0 or flow.consumers
                           or now - wait["matched_at"] >= SETTLE_S))
             if not ready and now < wait["deadline"]:
@@ -458,7 +461,7 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             elif not matched:
                 runtime.log("warn", f"fewer than {wait_count} subscriber(s) on the measurement "
                                     f"topics after {wait_timeout:g} s; starting anyway")
-            elif wait["changes"] and now - wait["changed_at"] < DISCOVERY_QUIET_S:
+            elif wait["changes"] and now - wait["changed_at"] < quiet_s:
                 runtime.log("warn", f"subscriptions to the output topics still changing after "
                                     f"{wait_timeout:g} s; starting anyway")
             else:  # matched; wait_timeout ended the settling (discovery, a ready consumer)
