@@ -35,8 +35,6 @@ import math
 import os
 import random
 import re
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -46,12 +44,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from payload_id.ros.processes import (  # noqa: E402 - after the path line
+    NodePair,
     cpu_seconds,
-    node_command,
     node_env,
     rss_kb,
+    run_node_pair,
     simulator_stop,
-    stop_process,
 )
 
 PARAMS_FILE = ROOT / "msg_configs" / "paper_full_states.yaml"
@@ -59,17 +57,6 @@ MASS, INERTIA = 100.0, 200.0  # the params file's payload (constant in the soak)
 BURST_PERIOD_S, WINDOW_S, HOLD_S = 5.0, 1.8, 0.05
 RATE_HZ = 1000.0
 STOP_TIMEOUT_S = 20.0
-
-
-def _start(role: str, ros_args: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
-    cmd = node_command(role, PARAMS_FILE, [*ros_args, "--log-level", "info"])
-    with log.open("w") as fh:
-        return subprocess.Popen(cmd, env=env, cwd=str(ROOT), stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=fh)
-
-
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> int | None:
-    return stop_process(proc, sig, STOP_TIMEOUT_S)
 
 
 def _slope_mb_per_min(points: list[tuple[float, float]]) -> float | None:
@@ -119,8 +106,6 @@ def _median(xs: list[float]) -> float | None:
 
 def run_soak(args: argparse.Namespace) -> dict[str, Any]:
     from payload_id.benchmarks import machine_info
-    from payload_id.nodes.samples import TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE, TOPIC_TYPES
-    from payload_id.ros.dds.runtime import DdsRuntime
 
     domain = args.domain if args.domain is not None else random.randint(201, 230)
     env = node_env(domain)
@@ -138,84 +123,65 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
                    "rss_limit_mb": args.rss_limit_mb, "logs": str(work)},
         "notes": [],
     }
-    estimates: list[tuple[float, int, float, float]] = []
-    diags: list[Any] = []
     series: list[dict[str, Any]] = []
-    monitor = DdsRuntime("soak_monitor", domain_id=domain, loopback=True, log_level="warn")
-    procs: dict[str, subprocess.Popen] = {}
-    t0 = time.monotonic()
     first_estimate_t: float | None = None
+    next_sample: float | None = None
+    stopped_sampled = False
     ok = True
+
+    def sample(pair: NodePair, phase: str) -> float | None:
+        """RSS and CPU of both processes every --interval s while the simulator runs, and
+        once (the identifier's) right after it stopped."""
+        nonlocal first_estimate_t, next_sample, stopped_sampled
+        ident, sim = pair.identifier.pid, pair.simulator.pid
+        now = time.monotonic()
+        if phase == "drain":
+            if not stopped_sampled:
+                stopped_sampled = True
+                series.append({"t_s": now - pair.t_run, "identifier_kb": rss_kb(ident),
+                               "simulator_kb": None, "identifier_cpu_s": cpu_seconds(ident),
+                               "simulator_cpu_s": None, "estimates": len(pair.estimates)})
+            return None
+        if next_sample is None:
+            next_sample = now
+        if now >= next_sample:
+            series.append({"t_s": now - pair.t_run, "identifier_kb": rss_kb(ident),
+                           "simulator_kb": rss_kb(sim), "identifier_cpu_s": cpu_seconds(ident),
+                           "simulator_cpu_s": cpu_seconds(sim),
+                           "estimates": len(pair.estimates)})
+            next_sample += args.interval
+        if first_estimate_t is None and pair.estimates:
+            first_estimate_t = time.monotonic() - pair.t_run
+        return next_sample - time.monotonic()
+
+    pair = NodePair()
     try:
-        monitor.create_subscription(TOPIC_ESTIMATE, TOPIC_TYPES[TOPIC_ESTIMATE],
-                                    lambda e: estimates.append((time.monotonic() - t0,
-                                                                e.stamp_ns, e.mass, e.izz)))
-        monitor.create_subscription(TOPIC_DIAGNOSTICS, TOPIC_TYPES[TOPIC_DIAGNOSTICS],
-                                    diags.extend)
-        procs["identifier"] = _start("identifier", [
-            "-p", f"identification.method:={args.method}"], env, work / "identifier.log")
-        procs["simulator"] = _start("simulator", [
-            "-p", f"duration:={duration!r}", "-p", "real_time_factor:=1.0",
-            "-p", f"noise_level:={float(args.noise)!r}", "-p", "seed:=1",
-            "-p", f"linear:={'true' if args.linear else 'false'}",
-            "-p", "wait_for_subscribers:=1"], env, work / "simulator.log")
-        sim_log = work / "simulator.log"
-        # wait until the simulator starts stepping (both processes have imported everything)
-        deadline = time.monotonic() + 120.0
-        while "starting the simulation" not in sim_log.read_text(errors="replace"):
-            monitor.spin_once(0.1)
-            for name, p in procs.items():
-                if p.poll() is not None:
-                    raise RuntimeError(f"{name} exited with {p.returncode} at start:\n"
-                                       + (work / f"{name}.log").read_text()[-3000:])
-            if time.monotonic() > deadline:
-                raise RuntimeError("the simulator did not start within 120 s")
-        t_sim = time.monotonic()
-        result["startup_s"] = t_sim - t0
-        limit = t_sim + duration * 1.5 + 120.0  # it may run behind the wall clock; never hang
-        next_sample = time.monotonic()
-        while procs["simulator"].poll() is None and time.monotonic() < limit:
-            now = time.monotonic()
-            if now >= next_sample:
-                series.append({"t_s": now - t_sim,
-                               "identifier_kb": rss_kb(procs["identifier"].pid),
-                               "simulator_kb": rss_kb(procs["simulator"].pid),
-                               "identifier_cpu_s": cpu_seconds(procs["identifier"].pid),
-                               "simulator_cpu_s": cpu_seconds(procs["simulator"].pid),
-                               "estimates": len(estimates)})
-                next_sample += args.interval
-            if first_estimate_t is None and estimates:
-                first_estimate_t = time.monotonic() - t_sim
-            if procs["identifier"].poll() is not None:
-                raise RuntimeError("the identifier exited during the run:\n"
-                                   + (work / "identifier.log").read_text()[-3000:])
-            monitor.spin_once(min(0.1, max(0.0, next_sample - time.monotonic())))
-        if procs["simulator"].poll() is None:
-            result["notes"].append("the simulator did not finish in time; stopped with SIGINT")
-            ok = False
-        result["simulator_rc"] = _stop(procs["simulator"])
-        series.append({"t_s": time.monotonic() - t_sim,
-                       "identifier_kb": rss_kb(procs["identifier"].pid), "simulator_kb": None,
-                       "identifier_cpu_s": cpu_seconds(procs["identifier"].pid),
-                       "simulator_cpu_s": None, "estimates": len(estimates)})
-        t_end = time.monotonic() + 1.5  # the last samples and the last window
-        while time.monotonic() < t_end:
-            monitor.spin_once(0.05)
-        result["identifier_rc"] = _stop(procs["identifier"])
-        t_end = time.monotonic() + 10.0
-        while time.monotonic() < t_end and not any(
-                dict(d.values).get("final") == "true" for d in diags):
-            monitor.spin_once(0.05)
-        result["wall_s"] = time.monotonic() - t0
+        run_node_pair(
+            pair, domain=domain, env=env, params_file=PARAMS_FILE,
+            identifier_args=["-p", f"identification.method:={args.method}",
+                             "--log-level", "info"],
+            simulator_args=["-p", f"duration:={duration!r}", "-p", "real_time_factor:=1.0",
+                            "-p", f"noise_level:={float(args.noise)!r}", "-p", "seed:=1",
+                            "-p", f"linear:={'true' if args.linear else 'false'}",
+                            "-p", "wait_for_subscribers:=1", "--log-level", "info"],
+            identifier_log=work / "identifier.log", simulator_log=work / "simulator.log",
+            monitor_name="soak_monitor", cwd=ROOT, wait_for_stepping_s=120.0,
+            watch_identifier=True, run_limit_s=duration * 1.5 + 120.0, on_tick=sample,
+            spin_s=0.1, drain_s=1.5, drain_spin_s=0.05, stop_timeout_s=STOP_TIMEOUT_S)
     except RuntimeError as exc:
         result["notes"].append(str(exc))
         ok = False
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait(timeout=5)
-        monitor.close()
+    if pair.t_run is not None:
+        result["startup_s"] = pair.t_run - pair.t0
+    if pair.simulator_finished is not None:
+        if not pair.simulator_finished:
+            result["notes"].append("the simulator did not finish in time; stopped with SIGINT")
+            ok = False
+        result["simulator_rc"] = pair.simulator_rc
+    if pair.wall_s is not None:
+        result["identifier_rc"] = pair.identifier_rc
+        result["wall_s"] = pair.wall_s
+    estimates, diags = pair.estimates, [d for _, d in pair.diags]
     result["machine"]["load_average_end"] = (list(os.getloadavg())
                                              if hasattr(os, "getloadavg") else None)
 
@@ -228,7 +194,7 @@ def run_soak(args: argparse.Namespace) -> dict[str, Any]:
     sim_text = (work / "simulator.log").read_text(errors="replace") \
         if (work / "simulator.log").exists() else ""
     steps, sim_rtf = simulator_stop(sim_text)
-    finals = [dict(d.values) for d in diags if dict(d.values).get("final") == "true"]
+    finals = pair.finals()
     final = _ints(finals[-1]) if finals else {}
     if not final:
         result["notes"].append("no final diagnostics from the identifier")

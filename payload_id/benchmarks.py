@@ -58,7 +58,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from payload_id.ros.processes import cpu_seconds, node_command, node_env, simulator_stop, stop_process
+from payload_id.ros.processes import NodePair, cpu_seconds, node_env, run_node_pair, simulator_stop
 
 #: Truth of the benchmark windows (the paper's payload, Table 1).
 TRUE_MASS, TRUE_INERTIA = 100.0, 200.0
@@ -990,13 +990,6 @@ def _log_events(path: Path) -> list[tuple[float, str]]:
     return out
 
 
-def _start_node(role: str, ros_args: list[str], env: dict[str, str], log_path: Path
-                ) -> subprocess.Popen:
-    with log_path.open("w") as fh:
-        return subprocess.Popen(node_command(role, _params_file(), ros_args), env=env,
-                                stdout=subprocess.DEVNULL, stderr=fh, stdin=subprocess.DEVNULL)
-
-
 _HOLD_S = 0.05  # burst_hold [s of message time] of the shipped configuration
 
 
@@ -1031,30 +1024,17 @@ def _free_interval(start: float, stop: float, busy: list[tuple[float, float]],
 def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, workdir: Path,
             domain: int, log: _Log) -> dict[str, Any]:
     """One simulator + identifier pair over the built-in DDS runtime; see the module doc."""
-    from payload_id.nodes.samples import TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE, TOPIC_TYPES
-    from payload_id.ros.dds.runtime import DdsRuntime
-
     env = node_env(domain, blas_threads=blas)
     workdir.mkdir(parents=True, exist_ok=True)
     id_log, sim_log = workdir / f"identifier_rtf{rtf:g}.log", workdir / f"simulator_rtf{rtf:g}.log"
-    estimates: list[tuple[float, int, float, float]] = []
-    diags: list[tuple[float, Any]] = []
-    monitor = DdsRuntime("bench_monitor", domain_id=domain, loopback=True, log_level="warn")
-    procs: list[subprocess.Popen] = []
     series: list[tuple[float, float | None, float | None]] = []
     result: dict[str, Any] = {"real_time_factor": rtf, "simulated_s": duration,
                               "nominal_rate_hz": 1000.0 * rtf if rtf > 0 else None,
                               "method": method, "noise": noise, "domain": domain}
-    try:
-        monitor.create_subscription(TOPIC_ESTIMATE, TOPIC_TYPES[TOPIC_ESTIMATE],
-                                    lambda e: estimates.append((time.time(), e.stamp_ns,
-                                                                e.mass, e.izz)))
-        monitor.create_subscription(TOPIC_DIAGNOSTICS, TOPIC_TYPES[TOPIC_DIAGNOSTICS],
-                                    lambda arr: diags.extend((time.time(), d) for d in arr))
-        ident = _start_node("identifier", ["-p", f"identification.method:={method}",
-                                           "--log-level", "info"], env, id_log)
-        procs.append(ident)
+
+    def idle(pair: NodePair) -> None:
         # idle: the identifier finished importing and waits for samples
+        ident, monitor = pair.identifier, pair.monitor
         t_launch = time.monotonic()
         hist: list[tuple[float, float]] = []
         while time.monotonic() - t_launch < 40:
@@ -1071,34 +1051,24 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
             monitor.spin_once(0.1)
         c1, w1 = cpu_seconds(ident.pid), time.monotonic()
         result["identifier_idle_share"] = (c1 - c0) / (w1 - w0)
-        sim = _start_node("simulator", [
+
+    def sample(pair: NodePair, phase: str) -> None:
+        series.append((time.time(), cpu_seconds(pair.identifier.pid),
+                       cpu_seconds(pair.simulator.pid) if phase == "run" else None))
+
+    pair = run_node_pair(
+        NodePair(), domain=domain, env=env, params_file=_params_file(),
+        identifier_args=["-p", f"identification.method:={method}", "--log-level", "info"],
+        simulator_args=[
             "-p", "linear:=true", "-p", f"duration:={float(duration)}",
             "-p", f"real_time_factor:={float(rtf)}", "-p", f"noise_level:={float(noise)}",
             "-p", "seed:=1", "-p", "wait_for_subscribers:=1", "--log-level", "info"],
-            env, sim_log)
-        procs.append(sim)
-        limit = time.monotonic() + 40 + (duration / rtf if rtf > 0 else 120)
-        while sim.poll() is None and time.monotonic() < limit:
-            monitor.spin_once(0.02)
-            series.append((time.time(), cpu_seconds(ident.pid), cpu_seconds(sim.pid)))
-        if sim.poll() is None:
-            result["notes"] = ["the simulator did not finish in time; stopped"]
-        stop_process(sim)
-        t_end = time.monotonic() + 1.0
-        while time.monotonic() < t_end:  # the last samples and the last window
-            monitor.spin_once(0.02)
-            series.append((time.time(), cpu_seconds(ident.pid), None))
-        stop_process(ident)
-        t_end = time.monotonic() + 10.0
-        while time.monotonic() < t_end and not any(
-                dict(d.values).get("final") == "true" for _, d in diags):
-            monitor.spin_once(0.05)
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(timeout=5)
-        monitor.close()
+        identifier_log=id_log, simulator_log=sim_log, monitor_name="bench_monitor",
+        run_limit_s=40 + (duration / rtf if rtf > 0 else 120), after_identifier=idle,
+        on_tick=sample, spin_s=0.02, drain_s=1.0, drain_spin_s=0.02)
+    if not pair.simulator_finished:
+        result["notes"] = ["the simulator did not finish in time; stopped"]
+    estimates, diags = pair.estimates, pair.diags
 
     # -- the simulator's own account: when it started stepping and how many steps it made
     events = _log_events(sim_log)
@@ -1106,7 +1076,7 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
     stop_ev = next(((t, msg) for t, msg in events if "stopped after" in msg), None)
     steps = simulator_stop(stop_ev[1])[0] if stop_ev else None
     result["steps"] = steps
-    final = [dict(d.values) for _, d in diags if dict(d.values).get("final") == "true"]
+    final = pair.finals()
     counters = final[-1] if final else {}
     result["final_counters"] = {k: v for k, v in counters.items()
                                 if k not in ("final",) and not k.startswith("x0")}

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from payload_id.ros.processes import node_command, node_env, param_args, simulator_stop, stop_process
+from payload_id.ros.processes import node_env, param_args, simulator_stop, start_node, stop_process
 
 __all__ = ["DemoResult", "default_method", "register", "run_demo"]
 
@@ -197,8 +197,8 @@ def _child_env(domain_id: int) -> dict[str, str]:
                                       "PYTHONUNBUFFERED": "1"})
 
 
-def _node_command(role: str, params_file: Path, params: dict[str, Any]) -> list[str]:
-    return node_command(role, params_file, ["--log-level", "info", *param_args(params)])
+def _node_args(params: dict[str, Any]) -> list[str]:
+    return ["--log-level", "info", *param_args(params)]
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
@@ -292,10 +292,9 @@ def run_demo(args: argparse.Namespace, out: Any = None) -> DemoResult:
                     for name, (_, params, extra) in identifiers.items()]
         children.append(("simulator", "simulator", sim_params, []))
         for name, role, params, extra in children:
-            procs[name] = subprocess.Popen(
-                _node_command(role, params_file, params) + extra, env=env,
-                cwd=str(_PACKAGE_ROOT), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                stderr=(logdir / f"{name}.log").open("w"), start_new_session=True)
+            procs[name] = start_node(role, logdir / f"{name}.log", params_file,
+                                     [*_node_args(params), *extra], env=env,
+                                     cwd=_PACKAGE_ROOT, start_new_session=True)
         say("  started " + ", ".join(f"{name} (pid {proc.pid})" for name, proc in procs.items()))
         say()
 

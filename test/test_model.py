@@ -1,5 +1,4 @@
 """Beam modes, coefficients, manipulator matrices, sensors and state space."""
-import math
 
 import numpy as np
 import pytest

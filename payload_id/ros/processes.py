@@ -12,8 +12,10 @@ import re
 import signal
 import subprocess
 import sys
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from payload_id.ros.dds import LOOPBACK_CONFIG
 from payload_id.threads import BLAS_ENV
@@ -61,6 +63,19 @@ def node_command(role: str, params_file: str | Path | None = None,
     return cmd + list(ros_args)
 
 
+def start_node(role: str, log_path: str | Path, params_file: str | Path | None = None,
+               ros_args: Sequence[str] = (), *, env: Mapping[str, str] | None = None,
+               cwd: str | Path | None = None, start_new_session: bool = False
+               ) -> subprocess.Popen:
+    """Start ``node_command(role, params_file, ros_args)`` as a child: stdin and stdout on
+    /dev/null, stderr (where the node logs) to ``log_path`` (truncated)."""
+    with Path(log_path).open("w") as fh:
+        return subprocess.Popen(node_command(role, params_file, ros_args), env=env,
+                                cwd=None if cwd is None else str(cwd),
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
+                                start_new_session=start_new_session)
+
+
 def stop_process(proc: subprocess.Popen, sig: int = signal.SIGINT,
                  timeout_s: float = 15.0) -> int | None:
     """Send ``sig`` if ``proc`` still runs and wait ``timeout_s``; its exit status, or None
@@ -98,8 +113,8 @@ def cpu_seconds(pid: int) -> float | None:
         return None
 
 
-__all__ = ["NODE_MODULE", "SOURCE_ROOT", "cpu_seconds", "node_command", "node_env",
-           "param_args", "rss_kb", "stop_process"]
+__all__ = ["NODE_MODULE", "SOURCE_ROOT", "NodePair", "cpu_seconds", "node_command", "node_env",
+           "param_args", "rss_kb", "run_node_pair", "start_node", "stop_process"]
 
 
 _STOPPED = re.compile(r"stopped after (\d+) steps(?:.*?real-time factor ([\d.]+))?")
@@ -113,3 +128,129 @@ def simulator_stop(log: str) -> tuple[int | None, float | None]:
         return None, None
     steps, rtf = found[-1]
     return int(steps), (float(rtf) if rtf else None)
+
+
+#: the simulator's log line when it starts stepping (payload_id.ros.executables)
+STEPPING_MARK = "starting the simulation"
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+@dataclass
+class NodePair:
+    """What :func:`run_node_pair` collected, filled in as the run goes (complete up to the point
+    where an exception stopped it). Times: ``time.time()`` of receipt for ``estimates`` and
+    ``diags``, ``time.monotonic()`` for ``t0`` / ``t_run``."""
+    #: (receipt time, stamp_ns, mass, izz) of every ``payload/estimate``
+    estimates: list[tuple[float, int, float, float]] = field(default_factory=list)
+    #: (receipt time, DiagnosticStatus) of every ``/diagnostics`` status
+    diags: list[tuple[float, Any]] = field(default_factory=list)
+    monitor: Any = None
+    identifier: subprocess.Popen | None = None
+    simulator: subprocess.Popen | None = None
+    t0: float | None = None        # monitor subscribed, before the identifier starts
+    t_run: float | None = None     # run loop begins (simulator started / seen stepping)
+    simulator_finished: bool | None = None  # by itself, before the run limit
+    simulator_rc: int | None = None
+    identifier_rc: int | None = None
+    wall_s: float | None = None    # t0 to the end of the final-diagnostics wait
+
+    def finals(self) -> list[dict[str, str]]:
+        """Values of the identifier's final diagnostics (``final: true``), oldest first."""
+        return [dict(d.values) for _, d in self.diags if dict(d.values).get("final") == "true"]
+
+
+def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
+                  params_file: str | Path | None, identifier_args: Sequence[str],
+                  simulator_args: Sequence[str], identifier_log: Path, simulator_log: Path,
+                  run_limit_s: float, monitor_name: str = "pair_monitor",
+                  cwd: str | Path | None = None,
+                  after_identifier: Callable[[NodePair], None] | None = None,
+                  wait_for_stepping_s: float | None = None,
+                  watch_identifier: bool = False,
+                  on_tick: Callable[[NodePair, str], float | None] | None = None,
+                  spin_s: float = 0.02, drain_s: float = 1.0, drain_spin_s: float = 0.02,
+                  stop_timeout_s: float = 15.0, final_timeout_s: float = 10.0) -> NodePair:
+    """One identifier + simulator pair over the built-in DDS runtime (loopback), watched by a
+    DDS monitor in this process that collects ``payload/estimate`` and ``/diagnostics`` into
+    ``pair``.
+
+    Starts the identifier (``identifier_args``, log ``identifier_log``), calls
+    ``after_identifier(pair)``, starts the simulator; with ``wait_for_stepping_s`` waits that
+    long at most for :data:`STEPPING_MARK` in its log (RuntimeError if a node exits or it does
+    not come). Then, while the simulator runs and for at most ``run_limit_s``:
+    ``on_tick(pair, "run")`` (the callers' periodic sampling; it returns the longest wait [s]
+    until it wants the next call, or None), with ``watch_identifier`` a RuntimeError if the
+    identifier exited, and a monitor spin of at most ``spin_s``. Then stops the simulator
+    (SIGINT, ``stop_timeout_s``), drains for ``drain_s`` (``on_tick(pair, "drain")`` before
+    each spin of ``drain_spin_s``), stops the identifier and waits ``final_timeout_s`` at most
+    for its final diagnostics. Whatever happens, no child outlives the call and the monitor is
+    closed; exceptions propagate with ``pair`` filled in so far."""
+    from payload_id.nodes.samples import TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE, TOPIC_TYPES
+    from payload_id.ros.dds.runtime import DdsRuntime
+
+    def start(role: str, args: Sequence[str], log: Path) -> subprocess.Popen:
+        return start_node(role, log, params_file, args, env=env, cwd=cwd)
+
+    pair.monitor = monitor = DdsRuntime(monitor_name, domain_id=domain, loopback=True,
+                                        log_level="warn")
+    pair.t0 = time.monotonic()
+    procs: list[subprocess.Popen] = []
+    try:
+        monitor.create_subscription(
+            TOPIC_ESTIMATE, TOPIC_TYPES[TOPIC_ESTIMATE],
+            lambda e: pair.estimates.append((time.time(), e.stamp_ns, e.mass, e.izz)))
+        monitor.create_subscription(
+            TOPIC_DIAGNOSTICS, TOPIC_TYPES[TOPIC_DIAGNOSTICS],
+            lambda arr: pair.diags.extend((time.time(), d) for d in arr))
+        pair.identifier = ident = start("identifier", identifier_args, identifier_log)
+        procs.append(ident)
+        if after_identifier is not None:
+            after_identifier(pair)
+        pair.simulator = sim = start("simulator", simulator_args, simulator_log)
+        procs.append(sim)
+        if wait_for_stepping_s is not None:
+            # until the simulator steps (both processes have imported everything by then)
+            deadline = time.monotonic() + wait_for_stepping_s
+            while STEPPING_MARK not in _read(simulator_log):
+                monitor.spin_once(0.1)
+                for name, p, log in (("identifier", ident, identifier_log),
+                                     ("simulator", sim, simulator_log)):
+                    if p.poll() is not None:
+                        raise RuntimeError(f"{name} exited with {p.returncode} at start:\n"
+                                           + _read(log)[-3000:])
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"the simulator did not start within "
+                                       f"{wait_for_stepping_s:g} s")
+        pair.t_run = time.monotonic()
+        limit = pair.t_run + run_limit_s  # it may run behind the wall clock; never hang
+        while sim.poll() is None and time.monotonic() < limit:
+            wait = on_tick(pair, "run") if on_tick is not None else None
+            if watch_identifier and ident.poll() is not None:
+                raise RuntimeError(f"the identifier exited with {ident.returncode} during the "
+                                   "run:\n" + _read(identifier_log)[-3000:])
+            monitor.spin_once(spin_s if wait is None else min(spin_s, max(0.0, wait)))
+        pair.simulator_finished = sim.poll() is not None
+        pair.simulator_rc = stop_process(sim, signal.SIGINT, stop_timeout_s)
+        t_end = time.monotonic() + drain_s
+        while time.monotonic() < t_end:  # the last samples and the last window
+            wait = on_tick(pair, "drain") if on_tick is not None else None
+            monitor.spin_once(drain_spin_s if wait is None else min(drain_spin_s,
+                                                                    max(0.0, wait)))
+        pair.identifier_rc = stop_process(ident, signal.SIGINT, stop_timeout_s)
+        t_end = time.monotonic() + final_timeout_s
+        while time.monotonic() < t_end and not pair.finals():
+            monitor.spin_once(0.05)
+        pair.wall_s = time.monotonic() - pair.t0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=5)
+        monitor.close()
+    return pair
