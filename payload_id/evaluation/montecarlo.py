@@ -140,7 +140,11 @@ def bound_kind(method: str, baseline_settings: Mapping[str, Any] | None = None) 
 # --------------------------------------------------------------------------------------------
 # one run
 # --------------------------------------------------------------------------------------------
-_CASE_CACHE: dict = {}
+_SCENARIO_CACHE: dict = {}   # (sensor set, noise level) -> Scenario
+_CASE_CACHE: dict = {}       # sensor set -> noise-free Window (the same for every noise level)
+_BOUND_CACHE: dict = {}      # (sensor set, kind) -> (sd_m, sd_J) of the CRLB at _BOUND_REF_LEVEL
+#: noise level at which the CRLB is computed once per (sensor set, kind), then scaled (_crlb)
+_BOUND_REF_LEVEL = 1.0
 
 
 def case_scenario(sensor_set: str, noise: float):
@@ -151,13 +155,16 @@ def case_scenario(sensor_set: str, noise: float):
 
 
 def _clean(sensor_set: str, noise: float):
+    """(scenario of the case, its noise-free window). The window is simulated once per sensor
+    set: :meth:`Scenario.clean` does not use the noise level."""
     key = (sensor_set, float(noise))
-    got = _CASE_CACHE.get(key)
-    if got is None:
-        sc = case_scenario(sensor_set, noise)
-        w, x0 = sc.clean()
-        got = _CASE_CACHE[key] = (sc, w)
-    return got
+    sc = _SCENARIO_CACHE.get(key)
+    if sc is None:
+        sc = _SCENARIO_CACHE[key] = case_scenario(sensor_set, noise)
+    w = _CASE_CACHE.get(sensor_set)
+    if w is None:
+        w = _CASE_CACHE[sensor_set] = sc.clean()[0]
+    return sc, w
 
 
 def noisy_window(sensor_set: str, noise: float, seed: int):
@@ -355,16 +362,29 @@ def load_results(path) -> MonteCarloResult:
     return MonteCarloResult(cfg, cases, d.get("seconds", math.nan), d.get("environment", {}))
 
 
+def _reference_bound(sensor_set: str, kind: str) -> tuple[float, float] | None:
+    """CRLB SDs of ``kind`` at the noise level :data:`_BOUND_REF_LEVEL`, computed once."""
+    key = (sensor_set, kind)
+    if key not in _BOUND_CACHE:
+        with _blas_one_thread():
+            b = case_scenario(sensor_set, _BOUND_REF_LEVEL).bound(kind)
+        _BOUND_CACHE[key] = None if b is None else (float(b.sd[0]), float(b.sd[1]))
+    return _BOUND_CACHE[key]
+
+
 def _crlb(sensor_set: str, noise: float) -> dict[str, list[float] | None]:
-    sc = case_scenario(sensor_set, noise)
+    """{kind: [sd_m, sd_J]} of a case. The noise SDs of :meth:`Scenario.bound` are the level x
+    each clean channel's RMS, so the Fisher information scales as 1 / level^2 and the bound's
+    SDs linearly with the level: computed once at :data:`_BOUND_REF_LEVEL` and scaled (equal to
+    a direct computation to ~1e-15 relative)."""
     out: dict[str, list[float] | None] = {}
     for kind in ("nuisance", "known"):
         if noise <= 0:
             out[kind] = None
             continue
-        with _blas_one_thread():
-            b = sc.bound(kind)
-        out[kind] = None if b is None else [float(b.sd[0]), float(b.sd[1])]
+        ref = _reference_bound(sensor_set, kind)
+        f = float(noise) / _BOUND_REF_LEVEL
+        out[kind] = None if ref is None else [ref[0] * f, ref[1] * f]
     return out
 
 
@@ -384,6 +404,8 @@ def run_monte_carlo(config: MonteCarloConfig | None = None, progress: bool | Non
     for s, lv in cases:
         crlbs.append(_crlb(s, lv))
         bar.update(1, "(CRLB)")
+    for s in config.sensor_sets:
+        _clean(s, 0.0)  # the noise-free windows, simulated once here (forked workers inherit them)
     if config.workers == 1:
         for job in jobs:
             ci, ri, rec = _run_job(job)
