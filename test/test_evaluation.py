@@ -279,6 +279,21 @@ def test_ml_beats_the_baselines_on_mad_at_5_percent(mc):
     assert ml["mass"].n == 4 and ml["mass"].sd_over_crlb < 2.0
 
 
+@pytest.mark.parametrize("sensor_set", ["full", "strain"])
+def test_case_crlb_is_the_direct_bound_at_that_level(sensor_set):
+    """The study computes the bound once per (sensor set, kind) and scales it with the noise
+    level; that must equal Scenario.bound at the level itself (it does while the noise SDs are
+    level x channel RMS), and level 0 has no bound."""
+    from payload_id.evaluation.montecarlo import _crlb, case_scenario
+
+    for level in (0.003, 0.05):
+        got = _crlb(sensor_set, level)
+        for kind in ("nuisance", "known"):
+            direct = case_scenario(sensor_set, level).bound(kind)
+            assert got[kind] == pytest.approx(list(direct.sd), rel=1e-12), (kind, level)
+    assert _crlb(sensor_set, 0.0) == {"nuisance": None, "known": None}
+
+
 def test_monte_carlo_config_validation_and_progress():
     with pytest.raises(ValueError, match="tuning seeds"):
         MonteCarloConfig(runs=10, seed=10**6 - 5)
