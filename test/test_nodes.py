@@ -268,6 +268,8 @@ def test_mismatched_sensor_configuration_is_rejected_with_reason(plain_run):
     (IdentifierNode, {"window": 0.001}, "window"),  # 1 sample
     (IdentifierNode, {"identification.era_alpha": 0}, "identification.era_alpha"),
     (SimulatorNode, {"discovery_quiet": -0.1}, "discovery_quiet"),
+    (SimulatorNode, {"wait_for_subscribers": 1, "wait_timeout": 2.0, "discovery_quiet": 2.0},
+     "discovery_quiet"),
 ])
 def test_invalid_parameter_raises_naming_it(node_cls, params, name):
     with pytest.raises(ParameterError) as info:
@@ -279,11 +281,16 @@ def test_invalid_parameter_raises_naming_it(node_cls, params, name):
 # --- the simulator's messages --------------------------------------------------------------------
 
 
-def test_discovery_quiet_parameter_reaches_the_start_up_wait():
+def test_discovery_quiet_parameter_default_and_value():
+    """The node carries the parameter the start-up wait reads (host_simulator; the DDS test
+    test_simulator_start_waits_until_every_output_topic_stopped_matching sets it to 1 s)."""
     from payload_id.ros.runtime import DISCOVERY_QUIET_S
 
-    assert SimulatorNode({"linear": True}).discovery_quiet == DISCOVERY_QUIET_S
+    assert SimulatorNode({"linear": True}).discovery_quiet == DISCOVERY_QUIET_S == 0.1
     assert SimulatorNode({"linear": True, "discovery_quiet": 2.5}).discovery_quiet == 2.5
+    # without a start-up wait the quiet time is irrelevant and not checked against the timeout
+    assert SimulatorNode({"linear": True, "wait_timeout": 1.0,
+                          "discovery_quiet": 5.0}).discovery_quiet == 5.0
 
 
 def test_message_slots_and_stamps():

@@ -69,6 +69,8 @@ EXCITATION_KINDS = ("paper", "chirp", "multisine", "prbs")
 #: RMS reference duration [s] when the excitation has neither a period nor a duration.
 DEFAULT_REFERENCE_DURATION_S = 5.0
 _BLOCK = 1024  # samples of torque and noise drawn at once (keeps the per-step cost small)
+#: default of ``discovery_quiet`` [s] (see payload_id.ros.runtime.host_simulator)
+DEFAULT_DISCOVERY_QUIET_S = 0.1
 
 SIMULATOR_OWN_PARAMETERS = [
     ParameterSpec("real_time_factor", 1.0,
@@ -114,7 +116,7 @@ SIMULATOR_OWN_PARAMETERS = [
                   "discovery_quiet seconds "
                   "(0 = do not wait); set it when the identifier or a recorder must see the "
                   "first sample (demo, tests, launch files)", 0, 1000),
-    ParameterSpec("discovery_quiet", 0.1,
+    ParameterSpec("discovery_quiet", DEFAULT_DISCOVERY_QUIET_S,
                   "wait_for_subscribers > 0: the output topics' matched-subscriber counts must "
                   "have been unchanged this long [s] before the first step (a subscriber's "
                   "readers match one by one; raise it on a slow or busy network so that a "
@@ -260,6 +262,10 @@ class SimulatorNode:
         self.wait_for_subscribers: int = p["wait_for_subscribers"]
         self.wait_timeout: float = p["wait_timeout"]
         self.discovery_quiet: float = p["discovery_quiet"]
+        if self.wait_for_subscribers > 0 and self.discovery_quiet >= self.wait_timeout:
+            raise ParameterError("discovery_quiet", f"{self.discovery_quiet:g} s is not shorter "
+                                 f"than wait_timeout ({self.wait_timeout:g} s): the start-up "
+                                 "wait would always run into its timeout")
         self.max_backlog: int = p["max_backlog"]
         self.linear: bool = p["linear"]
         self.frame_id: str = p["frame_id"]

@@ -3,7 +3,9 @@
 One place for what the demo, the benchmarks, the soak script and the process tests need to run
 ``simulator`` / ``identifier`` processes: the child environment (domain, loopback-only
 cyclonedds config, this source tree on ``PYTHONPATH``, BLAS threads), the command line, ``-p``
-arguments that keep ROS 2 static typing, a bounded stop, and the /proc readings of a child.
+arguments that keep ROS 2 static typing, the start with a log file, a bounded stop, the /proc
+readings of a child, and one identifier + simulator run watched by a DDS monitor
+(:func:`run_node_pair`, the benchmark's and the soak's).
 """
 from __future__ import annotations
 
@@ -130,10 +132,6 @@ def simulator_stop(log: str) -> tuple[int | None, float | None]:
     return int(steps), (float(rtf) if rtf else None)
 
 
-#: the simulator's log line when it starts stepping (payload_id.ros.executables)
-STEPPING_MARK = "starting the simulation"
-
-
 def _read(path: Path) -> str:
     try:
         return path.read_text(errors="replace")
@@ -153,7 +151,7 @@ class NodePair:
     monitor: Any = None
     identifier: subprocess.Popen | None = None
     simulator: subprocess.Popen | None = None
-    t0: float | None = None        # monitor subscribed, before the identifier starts
+    t0: float | None = None        # monitor created, before its subscriptions and the nodes
     t_run: float | None = None     # run loop begins (simulator started / seen stepping)
     simulator_finished: bool | None = None  # by itself, before the run limit
     simulator_rc: int | None = None
@@ -182,10 +180,10 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
 
     Starts the identifier (``identifier_args``, log ``identifier_log``), calls
     ``after_identifier(pair)``, starts the simulator; with ``wait_for_stepping_s`` waits that
-    long at most for :data:`STEPPING_MARK` in its log (RuntimeError if a node exits or it does
-    not come). Then, while the simulator runs and for at most ``run_limit_s``:
-    ``on_tick(pair, "run")`` (the callers' periodic sampling; it returns the longest wait [s]
-    until it wants the next call, or None), with ``watch_identifier`` a RuntimeError if the
+    long at most for :data:`~payload_id.ros.runtime.SIMULATION_STARTS` in its log
+    (RuntimeError if a node exits or it does not come). Then, while the simulator runs and
+    for at most ``run_limit_s``: ``on_tick(pair, "run")`` (the callers' periodic sampling;
+    it returns the longest wait [s] until it wants the next call, or None), with ``watch_identifier`` a RuntimeError if the
     identifier exited, and a monitor spin of at most ``spin_s``. Then stops the simulator
     (SIGINT, ``stop_timeout_s``), drains for ``drain_s`` (``on_tick(pair, "drain")`` before
     each spin of ``drain_spin_s``), stops the identifier and waits ``final_timeout_s`` at most
@@ -193,6 +191,7 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
     closed; exceptions propagate with ``pair`` filled in so far."""
     from payload_id.nodes.samples import TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE, TOPIC_TYPES
     from payload_id.ros.dds.runtime import DdsRuntime
+    from payload_id.ros.runtime import SIMULATION_STARTS
 
     def start(role: str, args: Sequence[str], log: Path) -> subprocess.Popen:
         return start_node(role, log, params_file, args, env=env, cwd=cwd)
@@ -217,7 +216,7 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
         if wait_for_stepping_s is not None:
             # until the simulator steps (both processes have imported everything by then)
             deadline = time.monotonic() + wait_for_stepping_s
-            while STEPPING_MARK not in _read(simulator_log):
+            while SIMULATION_STARTS not in _read(simulator_log):
                 monitor.spin_once(0.1)
                 for name, p, log in (("identifier", ident, identifier_log),
                                      ("simulator", sim, simulator_log)):
@@ -248,9 +247,15 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
             monitor.spin_once(0.05)
         pair.wall_s = time.monotonic() - pair.t0
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(timeout=5)
-        monitor.close()
+        try:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+            for p in procs:
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:  # SIGKILLed: only a zombie reaper is late
+                    pass
+        finally:
+            monitor.close()
     return pair

@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
+from payload_id.nodes.simulator import DEFAULT_DISCOVERY_QUIET_S
 from payload_id.nodes.samples import (
     CONTROL_TOPIC_TYPES,
     TOPIC_JOINT_STATES,
@@ -76,7 +77,10 @@ SETTLE_S = 0.5
 #: ``discovery_quiet`` parameter). A subscriber's readers match one by one (SEDP), so a
 #: recorder matched on joint_states may match payload/truth a few ms later; at a high
 #: real_time_factor its first truth samples would otherwise go out before it listens.
-DISCOVERY_QUIET_S = 0.1
+DISCOVERY_QUIET_S = DEFAULT_DISCOVERY_QUIET_S
+#: The simulator logs this (info or warn) on every path into its first step; tools that watch
+#: its log for the start (the soak, the benchmark) look for it.
+SIMULATION_STARTS = "starting the simulation"
 
 
 class SamplePublisher(Protocol):
@@ -457,22 +461,25 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
             if ready:
                 who = (f"; ready: {', '.join(sorted(flow.consumers))}" if flow.consumers else "")
                 runtime.log("info", f"{wait_count} subscriber(s) matched on the measurement "
-                                    f"topics{who}; starting the simulation")
+                                    f"topics{who}; {SIMULATION_STARTS}")
             elif not matched:
                 runtime.log("warn", f"fewer than {wait_count} subscriber(s) on the measurement "
-                                    f"topics after {wait_timeout:g} s; starting anyway")
+                                    f"topics after {wait_timeout:g} s; {SIMULATION_STARTS} "
+                                    "anyway")
             elif wait["changes"] and now - wait["changed_at"] < quiet_s:
                 runtime.log("warn", f"subscriptions to the output topics still changing after "
-                                    f"{wait_timeout:g} s; starting anyway")
+                                    f"{wait_timeout:g} s; {SIMULATION_STARTS} anyway")
             else:  # matched; wait_timeout ended the settling (discovery, a ready consumer)
                 runtime.log("info", f"{wait_count} subscriber(s) matched on the measurement "
-                                    f"topics; starting at wait_timeout {wait_timeout:g} s "
-                                    "without waiting longer for discovery to settle or for a "
-                                    "progress-reporting consumer to be ready")
+                                    f"topics; {SIMULATION_STARTS} at wait_timeout "
+                                    f"{wait_timeout:g} s without waiting longer for discovery to "
+                                    "settle or for a progress-reporting consumer to be ready")
             start()
 
         wait["timer"] = runtime.create_timer(WAIT_POLL_S, wait_tick)
     else:
+        runtime.log("info", f"{SIMULATION_STARTS} (wait_for_subscribers 0: without waiting "
+                            "for subscribers)")
         start()
     runtime.spin()
     if state["first"] is not None:
