@@ -59,6 +59,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from payload_id.ros.processes import NodePair, cpu_seconds, node_env, run_node_pair, simulator_stop
+from payload_id.ros.runtime import SIMULATION_STARTS
 
 #: Truth of the benchmark windows (the paper's payload, Table 1).
 TRUE_MASS, TRUE_INERTIA = 100.0, 200.0
@@ -722,41 +723,50 @@ SMALL_HANKEL = (5, 8)   # (alpha, beta) of the small-Hankel variant in the 3x bu
 def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str, Any]:
     """What a 3x speed-up over SRIM would have to fit into, measured on one noise-free paper
     window, round-robin: SRIM's realization alone, the shared back end alone (on SRIM's
-    realization: the same 6-state A, C as ours), both together, and the whole paper chain.
+    realization: the same 6-state A, C as ours), both together, the whole paper chain, its two
+    factorizations as implemented (numpy's SVD-based least squares for OKID, Eq. 26; the thin
+    SVD of the block Hankel matrix for ERA, Eq. 31) on this window's own matrices, and the chain
+    with a small Hankel matrix (:data:`SMALL_HANKEL`), with its noise-free mass error and status.
     ``needed_ms`` = (SRIM + back end) / 3; ``left_ms`` = what would remain of it for our
     validation, OKID and ERA once the back end every method shares is paid; ``floor_ms`` = the
-    back end + the OKID least squares + the ERA Hankel SVD alone, the part of the paper chain no
-    implementation of it avoids."""
+    back end + the two factorizations (what this implementation of the chain cannot go below
+    without replacing them)."""
     from payload_id.identification import identify
     from payload_id.identification.era import hankel
-    from payload_id.identification.okid import observer_regressor, okid
+    from payload_id.identification.estimate import Estimate
+    from payload_id.identification.okid import observer_regressor
+    from payload_id.identification.pipeline import realize
     from payload_id.model import PAPER_PLANT
 
     w = _windows(_record(full, "paper", 1.8), 1.8, 0.0, [0])[0]
     u, ys, ysc = alts._scaled(w)
     options = {"method": "srim", "horizon": horizon, "order": 6, "find": "AC"}
 
-    def realize():
+    def srim_realization():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return alts.mdof.system(u, ys, dt=DT, **options)
 
-    a, _, c, _ = realize()
+    a, _, c, _ = srim_realization()
     cfg = _config(full, "paper")
-    # the paper chain's two unavoidable factorizations, on this window's own matrices: the
-    # OKID least squares (Eq. 26) and the SVD of the alpha x beta block Hankel matrix (Eq. 31)
-    p, df = cfg.observer_order_used, cfg.direct_feedthrough
-    regressor = observer_regressor(u, ys, p, df).T
-    target = ys[:, p:].T
-    markov = okid(u, ys, p, cfg.era_alpha + cfg.era_beta + 2, direct_feedthrough=df).markov
-    h0 = hankel(markov, cfg.era_alpha, cfg.era_beta)
-    # the one way to shrink the SVD: a smaller Hankel matrix (the paper's 5 x 5, widened to
-    # beta = 8 so that order 6 and the gap above it exist with one input)
+    # the chain's own scaled data and Markov parameters (pipeline.realize, as identify runs it)
+    front = realize(w, cfg, Estimate())
+    if front is None:
+        raise RuntimeError("the paper chain cannot realize the noise-free benchmark window")
+    p, df = front.okid.observer_order, cfg.direct_feedthrough
+    regressor = observer_regressor(front.u, front.ys, p, df).T
+    target = front.ys[:, p:].T
+    h0 = hankel(front.okid.markov, cfg.era_alpha, cfg.era_beta)
+    # a smaller Hankel matrix also shrinks the SVD (the paper's 5 x 5, widened to beta = 8 so
+    # that the model order and the gap above it exist with one input)
     small = cfg.replace(era_alpha=SMALL_HANKEL[0], era_beta=SMALL_HANKEL[1])
-    mass_err = {name: _pct(identify(w, c).mass, PAPER_PLANT.payload_mass)
-                for name, c in (("paper_chain", cfg), ("paper_chain_small_hankel", small))}
+    chains = {}
+    for name, cf in (("paper_chain", cfg), ("paper_chain_small_hankel", small)):
+        est = identify(w, cf)
+        chains[name] = {"status": est.status, "reasons": list(est.reasons),
+                        "mass_err_pct": _pct(est.mass, PAPER_PLANT.payload_mass)}
     timed = time_round_robin({
-        "srim_realization": realize,
+        "srim_realization": srim_realization,
         "back_end": lambda: alts._finish(a, c, ysc),
         "srim_total": lambda: alts.mdof_system(w, **options),
         "paper_chain": lambda: identify(w, cfg),
@@ -768,9 +778,33 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
     floor = med["back_end"] + med["okid_least_squares"] + med["era_svd"]
     return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": "paper, noise 0",
             "time": {k: v["stats"] for k, v in timed.items()},
+            "era": [cfg.era_alpha, cfg.era_beta], "model_order": cfg.expected_order,
             "hankel_shape": list(h0.shape), "regressor_shape": list(regressor.shape),
             "needed_ms": needed, "left_ms": needed - med["back_end"],
-            "floor_ms": floor, "small_hankel": list(SMALL_HANKEL), "mass_err_pct": mass_err}
+            "floor_ms": floor, "small_hankel": list(SMALL_HANKEL), "chains": chains}
+
+
+def _chain_text(chain: dict[str, Any]) -> str:
+    """'status, noise-free mass error x %' of a paper-chain variant in the 3x split."""
+    err = chain["mass_err_pct"]
+    text = f"{chain['status']}, noise-free mass error " + ("-" if err is None else f"{_f(err)} %")
+    return text + (f" ({chain['reasons'][0]})" if chain["status"] != "OK" and chain["reasons"]
+                   else "")
+
+
+def _noisy_srim_text(sv: dict[str, Any] | None) -> str:
+    """What the noisy conditions of the SRIM comparison say about accuracy, from its rows."""
+    rows = [r for r in (sv or {}).get("rows", []) if r.get("noise")]
+    if not rows:
+        return ""
+    reached = [r for r in rows if r.get("srim_as_accurate")]
+    if not reached:
+        return ("Under noise the question does not arise: in none of the noisy conditions does "
+                "any SRIM (A,C) configuration reach the accuracy of the fastest payload_id "
+                "method that is at least as accurate as SRIM (tables above).")
+    return ("Under noise an SRIM (A,C) configuration is as accurate as the fastest payload_id "
+            "method at least as accurate as SRIM in " + ", ".join(
+                f"{r['excitation']}, noise {r['noise']:g}" for r in reached) + " (tables above).")
 
 
 def _err_text(e: Any) -> str:
@@ -1072,7 +1106,7 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
 
     # -- the simulator's own account: when it started stepping and how many steps it made
     events = _log_events(sim_log)
-    start = next((t for t, msg in events if "starting" in msg), None)
+    start = next((t for t, msg in events if SIMULATION_STARTS in msg), None)
     stop_ev = next(((t, msg) for t, msg in events if "stopped after" in msg), None)
     steps = simulator_stop(stop_ev[1])[0] if stop_ev else None
     result["steps"] = steps
@@ -1331,7 +1365,7 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
                         "back end every method shares")
             if "floor_ms" in sp:
                 text += (f"; the back end with the OKID least squares and the ERA Hankel SVD "
-                         f"alone take {_f(sp['floor_ms'])} ms")
+                         f"as implemented take {_f(sp['floor_ms'])} ms")
             parts.append(text)
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
@@ -1710,27 +1744,29 @@ def render_markdown(r: dict[str, Any]) -> str:
                           f"checks, OKID and ERA, which take {_f(ours_front)} ms")
             else:
                 budget = (f"the back end alone ({_f(tm['back_end']['median_ms'])} ms) already "
-                          "exceeds that, so in this timing no method that ends in the same "
+                          "uses all of it, so with this back end no method that ends in the same "
                           "payload least squares can be 3x faster than SRIM (our window checks, "
                           f"OKID and ERA take {_f(ours_front)} ms on top)")
             L.append(f"3x faster than SRIM means the paper chain in {_f(sp['needed_ms'])} ms; "
-                     f"{budget}. Under noise the question does not arise: no SRIM "
-                     "configuration reaches the modal stage's accuracy (tables above).")
+                     f"{budget}. {_noisy_srim_text(sv)}")
             if "floor_ms" in sp:
                 verdict = ("more than" if sp["floor_ms"] > sp["needed_ms"] else "within")
-                al, be = sp["small_hankel"]
-                err = sp["mass_err_pct"]
+                al, be = sp["era"]
+                sal, sbe = sp["small_hankel"]
                 small_ms = tm["paper_chain_small_hankel"]["median_ms"]
                 L.append("")
-                L.append(f"The part of the paper chain that no implementation avoids, the back "
-                         f"end, the OKID least squares and the SVD of the alpha = beta = 40 "
-                         f"Hankel matrix, takes {_f(sp['floor_ms'])} ms by itself: {verdict} the "
-                         f"{_f(sp['needed_ms'])} ms budget. The one way to shrink the SVD is a "
-                         f"smaller Hankel matrix: with alpha = {al}, beta = {be} (the paper's "
-                         f"5 x 5, widened so that order 6 exists with one input) the chain takes "
-                         f"{_f(small_ms)} ms ({_f(tm['srim_total']['median_ms'] / small_ms)}x "
-                         f"SRIM's speed) and its noise-free mass error is {_f(err['paper_chain_small_hankel'])} % "
-                         f"(alpha = beta = 40: {_f(err['paper_chain'])} %).")
+                L.append(f"The back end, the OKID least squares and the SVD of the alpha = {al}, "
+                         f"beta = {be} Hankel matrix, as implemented (numpy's SVD-based lstsq, "
+                         f"the full thin SVD), take {_f(sp['floor_ms'])} ms together: {verdict} "
+                         f"the {_f(sp['needed_ms'])} ms budget. Cheaper factorizations exist "
+                         "(QR for the least squares, only the leading singular triplets); they "
+                         "would not remove the back end. A smaller Hankel matrix also shrinks the "
+                         f"SVD: with alpha = {sal}, beta = {sbe} (the paper's 5 x 5, widened so "
+                         f"that order {sp['model_order']} exists with one input) the chain takes "
+                         f"{_f(small_ms)} ms (SRIM's time / its time = "
+                         f"{_f(tm['srim_total']['median_ms'] / small_ms)}); "
+                         f"{_chain_text(sp['chains']['paper_chain_small_hankel'])} (alpha = {al}, "
+                         f"beta = {be}: {_chain_text(sp['chains']['paper_chain'])}).")
             L.append("")
         md = alt.get("mdof_defaults")
         if md:

@@ -81,7 +81,10 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         tm = {k: v["median_ms"] for k, v in sp["time"].items()}
         assert set(tm) == {"srim_realization", "back_end", "srim_total", "paper_chain",
                            "okid_least_squares", "era_svd", "paper_chain_small_hankel"}
-        assert set(sp["mass_err_pct"]) == {"paper_chain", "paper_chain_small_hankel"}
+        assert set(sp["chains"]) == {"paper_chain", "paper_chain_small_hankel"}
+        for chain in sp["chains"].values():  # noise-free: both variants identify the payload
+            assert chain["status"] == "OK" and abs(chain["mass_err_pct"]) < 1e-3, chain
+        assert sp["era"] == [40, 40] and sp["model_order"] == 6
         assert sp["needed_ms"] == pytest.approx(tm["srim_total"] / 3)
         assert sp["left_ms"] == pytest.approx(sp["needed_ms"] - tm["back_end"])
         assert sp["floor_ms"] == pytest.approx(
@@ -128,3 +131,17 @@ def test_missing_optional_packages_are_reported_not_fatal(tmp_path, monkeypatch)
     srim = next(t for t in result["targets"] if "mdof SRIM" in t["target"])
     assert srim["met"] is None and "not measured" in srim["measured"]
     assert (tmp_path / "bench.md").exists() and (tmp_path / "bench.json").exists()
+
+
+def test_srim_noise_sentence_follows_the_comparison_rows() -> None:
+    """The report's sentence about the noisy conditions is derived from the rows: it says no
+    SRIM configuration is as accurate only when that holds in every noisy condition."""
+    none = {"rows": [{"excitation": "paper", "noise": 0.0, "srim_as_accurate": "h=10"},
+                     {"excitation": "paper", "noise": 0.05, "srim_as_accurate": None}]}
+    assert "in none of the noisy conditions" in benchmarks._noisy_srim_text(none)
+    some = {"rows": none["rows"] + [{"excitation": "prbs", "noise": 0.001,
+                                     "srim_as_accurate": "mdof SRIM h=20 (A,C)"}]}
+    text = benchmarks._noisy_srim_text(some)
+    assert "prbs, noise 0.001" in text and "paper, noise 0.05" not in text
+    assert benchmarks._noisy_srim_text({"rows": none["rows"][:1]}) == ""
+    assert benchmarks._noisy_srim_text(None) == ""
