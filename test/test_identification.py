@@ -302,7 +302,13 @@ def test_dead_and_clipped_channels_found_from_one_scan_of_the_extremes():
     assert est.status == ERROR and "saturated" in est.reasons[0] and "eta_1" in est.reasons[0]
     longest, value = saturation(y[1])
     assert value == top and 0 < longest <= n_clipped
-    assert saturation(y[1], extremes=(y[1].max(), y[1].min())) == (longest, value)
+    # hand-computed: runs at the maximum 1.0 of 3 and 2 samples, at the minimum 0.0 of 1
+    row = np.array([0.0, 1.0, 1.0, 1.0, 0.5, 1.0, 1.0, 0.2])
+    assert saturation(row) == (3, 1.0)
+    n, v = saturation(row, at_least=6)   # fewer than 6 samples at either extreme
+    assert n == 0 and math.isnan(v)
+    assert saturation(row, extremes=(1.0, 0.0)) == (3, 1.0)
+    assert saturation(row, extremes=(0.5, 0.2)) == (1, 0.5)  # the given extremes are used
     y = w.y.copy()
     y[3] = 0.25
     est = identify(Window(w.t, w.tau, y, w.channels), cfg)
@@ -322,6 +328,14 @@ def test_realize_is_the_chain_identify_runs():
     r = realize(w, cfg, est)
     assert r is not None and r.era.order == 6
     assert np.sqrt(np.mean(r.ys**2, axis=1)) == pytest.approx(np.ones(6))
+    # the same as OKID (p = 1, no feedthrough: full-state sensors) + ERA (40 x 40, order 6)
+    # written out on the unit-RMS data
+    u = w.tau[None] / np.sqrt(np.mean(w.tau**2))
+    ys = w.y / np.sqrt(np.mean(w.y**2, axis=1))[:, None]
+    direct = era(okid(u, ys, 1, 82, direct_feedthrough=False).markov, 40, 40, order=6)
+    assert np.array_equal(r.era.a, direct.a) and np.array_equal(r.era.c, direct.c)
+    assert r.okid.observer_order == 1 and est.quality["okid_fit"] > 0.999999
+    # and identify's modes are the realization's eigenvalues
     lam = np.sort_complex(np.log(np.linalg.eigvals(r.era.a)) / 1e-3)
     ident = identify(w, cfg)
     got = np.sort_complex(np.array([m.eigenvalue for m in ident.modes]))

@@ -76,10 +76,10 @@ def paper_chain_details(window, config) -> dict[str, Any]:
     physical units. Raises ValueError with the chain's reason when it cannot realize."""
     from payload_id.identification.estimate import Estimate
     from payload_id.identification.okid import observer_regressor
-    from payload_id.identification.pipeline import realize
+    from payload_id.identification.pipeline import check_window, realize
 
     est = Estimate()
-    r = realize(window, config, est)
+    r = realize(window, config, est) if check_window(window, config, est) is not None else None
     if r is None:
         raise ValueError("; ".join(est.reasons))
     p, df = r.okid.observer_order, config.direct_feedthrough

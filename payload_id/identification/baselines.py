@@ -539,10 +539,11 @@ def identify_baseline(window, config, method: str, settings=None):
 
     The status is not judged from the covariance (``Estimate.flag_uncertainty``), unlike the
     paper, modal and ML methods: the equation-error covariance of batch LS and RLS ignores the
-    noisy regressors and the filtered residual's colour, and on the Monte Carlo windows it
-    understates the actual error 4-15x at 20 % noise (relative SD <= 1.1 %, far below the 5 %
-    WARN threshold, with errors of 3-5 %), so a status from it would vouch for estimates it
-    cannot judge. APSA has none. The window checks and the physical-payload check apply."""
+    noisy regressors and the filtered residual's colour. Checked on four Monte Carlo windows at
+    20 % noise (full states and strain gauges, seeds 0 and 1): the batch-LS mass SD was 0.22-1.15
+    kg (relative SD <= 1.2 %, far below the 5 % WARN threshold) while the mass error was 0.5-4.9
+    kg, 1.4-15x the SD; a status from it would vouch for estimates it cannot judge. APSA has
+    none. The window checks and the physical-payload check apply."""
     from payload_id.identification.estimate import ERROR, Estimate
     from payload_id.identification.pipeline import check_window
 

@@ -160,6 +160,14 @@ def saturation(row: np.ndarray, at_least: int = 1,
     return best, value
 
 
+def record_span(window: Window, est: Estimate) -> None:
+    """Write the window's sample count and time span into ``est`` (every method reports them,
+    whatever the outcome)."""
+    est.n_samples = window.n_samples
+    if window.n_samples:
+        est.t_start, est.t_end = float(window.t[0]), float(window.t[-1])
+
+
 def check_window(window: Window, config: IdentifierConfig, est: Estimate,
                  observer: bool = True) -> float | None:
     """Validate a window; flags ``est`` and returns None when it cannot be identified, else dt.
@@ -179,9 +187,7 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
             f"window shapes do not agree: t {window.t.shape}, tau {window.tau.shape}, "
             f"y {window.y.shape} (expected ({len(config.sensors)}, {window.n_samples}))")
     K = window.n_samples
-    est.n_samples = K
-    if K:
-        est.t_start, est.t_end = float(window.t[0]), float(window.t[-1])
+    record_span(window, est)
     bad = ~np.isfinite(window.y)
     if bad.any() or not np.isfinite(window.tau).all() or not np.isfinite(window.t).all():
         rows = [config.sensors.names[i] for i in np.flatnonzero(bad.any(axis=1))]
@@ -196,8 +202,9 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
     need = p + 1 + (1 + p * (1 + len(config.sensors)))
     need = max(need, config.era_alpha + config.era_beta + 2)
     if K < need:
-        est.flag(ERROR, f"too few samples: {K} < {need} needed for observer order "
-                 f"{p} with {len(config.sensors)} outputs")
+        est.flag(ERROR, f"too few samples: {K} < {need} needed"
+                 + (f" for observer order {p} with {len(config.sensors)} outputs" if observer
+                    else ""))
         return None
     dts = np.diff(window.t)
     dt = float(np.median(dts))
@@ -233,8 +240,9 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
     est.quality["input_persistency"] = pe
     if pe < 1e-8:
         est.flag(ERROR, f"the torque is not persistently exciting of order {lags} "
-                 f"(input-lag singular value ratio {pe:.2g}): lower the observer order or use "
-                 "a richer excitation")
+                 f"(input-lag singular value ratio {pe:.2g}): "
+                 + ("lower the observer order or use a richer excitation" if observer
+                    else "use a richer excitation"))
         return None
     return dt
 
@@ -279,8 +287,9 @@ class PaperRealization:
 def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRealization | None:
     """The paper chain up to the realization, on a window ``check_window`` accepted: scale every
     channel to unit RMS (strain ~1e-5 beside theta ~1e-1) for the least squares, OKID with the
-    config's observer order, ERA with alpha x beta blocks and the order from
-    :func:`choose_order` (one Hankel SVD). Flags ``est`` (ERROR) and returns None on failure."""
+    config's observer order, ERA with alpha x beta blocks and ``config.order``, or when that is
+    None the order from :func:`choose_order` (on ERA's own Hankel SVD). Flags ``est`` (ERROR)
+    and returns None when OKID or ERA fails."""
     y_scale = np.sqrt(np.mean(window.y**2, axis=1))
     u_scale = float(np.sqrt(np.mean(window.tau**2)))
     u = window.tau[None, :] / u_scale
@@ -289,7 +298,7 @@ def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRea
     try:
         ok = okid(u, ys, config.observer_order_used, n_markov,
                   direct_feedthrough=config.direct_feedthrough)
-    except ValueError as exc:
+    except (ValueError, np.linalg.LinAlgError) as exc:
         est.flag(ERROR, f"OKID failed: {exc}")
         return None
     est.quality["okid_fit"] = ok.fit

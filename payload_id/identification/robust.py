@@ -825,7 +825,7 @@ def identify_modal(window, config, checked_dt: float | None = None):
     ``check_window`` on it; the checks are then not repeated and only their bookkeeping
     (sample count, time span) is copied."""
     from payload_id.identification.estimate import ERROR, Estimate
-    from payload_id.identification.pipeline import check_window
+    from payload_id.identification.pipeline import check_window, record_span
 
     t0 = time.perf_counter()
     est = Estimate(method="modal")
@@ -835,8 +835,7 @@ def identify_modal(window, config, checked_dt: float | None = None):
             return est
     else:
         dt = checked_dt
-        est.n_samples = window.n_samples
-        est.t_start, est.t_end = float(window.t[0]), float(window.t[-1])
+        record_span(window, est)
     model = output_error_model(config.plant, config.sensors, dt)
     mode = int(option(config, "modal_mode", 1))
     if not 1 <= mode < model.n_dof:
