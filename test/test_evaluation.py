@@ -294,6 +294,23 @@ def test_case_crlb_is_the_direct_bound_at_that_level(sensor_set):
     assert _crlb(sensor_set, 0.0) == {"nuisance": None, "known": None}
 
 
+def test_noisy_windows_share_one_clean_window_and_scale_with_the_level():
+    """Every noise level of a sensor set sees the same clean window (simulated once, read-only)
+    and, for one seed, the same standard-normal draws: the noise itself is linear in the level."""
+    from payload_id.evaluation.montecarlo import case_scenario, noisy_window
+
+    sc1, w1 = noisy_window("full", 0.01, 3)
+    sc2, w2 = noisy_window("full", 0.02, 3)
+    clean = case_scenario("full", 0.01).clean()[0]
+    assert sc1.noise == 0.01 and sc2.noise == 0.02
+    assert np.array_equal(w1.tau, clean.tau) and np.array_equal(w2.t, clean.t)
+    n1, n2 = w1.y - clean.y, w2.y - clean.y
+    assert np.max(np.abs(n2 - 2 * n1)) <= 1e-12 * np.max(np.abs(n2))
+    rms = np.sqrt(np.mean(clean.y**2, axis=1))
+    assert np.std(n1, axis=1) / rms == pytest.approx(np.full(6, 0.01), rel=0.1)
+    assert not w1.tau.flags.writeable
+
+
 def test_monte_carlo_config_validation_and_progress():
     with pytest.raises(ValueError, match="tuning seeds"):
         MonteCarloConfig(runs=10, seed=10**6 - 5)

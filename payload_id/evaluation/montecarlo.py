@@ -163,7 +163,10 @@ def _clean(sensor_set: str, noise: float):
         sc = _SCENARIO_CACHE[key] = case_scenario(sensor_set, noise)
     w = _CASE_CACHE.get(sensor_set)
     if w is None:
-        w = _CASE_CACHE[sensor_set] = sc.clean()[0]
+        w = sc.clean()[0]
+        for a in (w.t, w.tau, w.y):  # shared by every level and seed: nobody may write to it
+            a.flags.writeable = False
+        _CASE_CACHE[sensor_set] = w
     return sc, w
 
 
