@@ -547,3 +547,29 @@ def test_faults_injected_over_dds_reach_the_diagnostics(tmp_path):
     assert statuses.count("DROPPED") == 2 and "REJECTED" in statuses
     rejected = [d for d in mon.diags if dict(d.values).get("status") == "REJECTED"]
     assert rejected[0].level == 2 and "link_states has 1 entries" in rejected[0].message
+
+
+# -- the shared node-pair runner ----------------------------------------------------------------
+def test_node_pair_runner_leaves_no_child_and_closes_its_monitor_on_an_error(tmp_path):
+    """run_node_pair (the benchmark's and the soak's) promises that no child outlives the call,
+    also when the caller's hook raises after the identifier started: the identifier is reaped,
+    the simulator never starts, the monitor is closed, the error propagates with the pair as
+    collected so far."""
+    from payload_id.ros.processes import NodePair, node_env, run_node_pair
+
+    domain = random_domain(201, 230)
+    pair = NodePair()
+
+    def fail(p: NodePair) -> None:
+        assert p.identifier is not None and p.identifier.poll() is None  # running
+        raise RuntimeError("hook failed")
+
+    with pytest.raises(RuntimeError, match="hook failed"):
+        run_node_pair(pair, domain=domain, env=node_env(domain), params_file=PARAMS_FULL,
+                      identifier_args=[], simulator_args=["-p", "duration:=1.0"],
+                      identifier_log=tmp_path / "identifier.log",
+                      simulator_log=tmp_path / "simulator.log", run_limit_s=10.0,
+                      after_identifier=fail)
+    assert pair.identifier.poll() is not None   # killed and reaped: it has a return code
+    assert pair.simulator is None and not (tmp_path / "simulator.log").exists()
+    assert not pair.monitor.ok()
