@@ -312,6 +312,23 @@ def test_metadata_yaml_version_8_humble_format(suite_bag: tuple[Path, list]) -> 
     last = max(t for _tp, t, _c in suite_messages())
     assert meta["starting_time"]["nanoseconds_since_epoch"] == first
     assert meta["duration"]["nanoseconds"] == last - first
+    # Humble's rosbag2_storage (0.15, metadata_io.cpp) decodes files[] for version >= 5 and has
+    # no upper version limit; each entry needs path, starting_time, duration, message_count
+    assert meta["files"] == [{"path": "suite.mcap", "message_count": TOTAL,
+                              "starting_time": {"nanoseconds_since_epoch": first},
+                              "duration": {"nanoseconds": last - first}}]
+    # Humble's rosbag2_storage_mcap builds its topic list from the MCAP summary: every channel
+    # needs its schema (else 'Could not find schema'), the type is the schema name, the
+    # serialization format the message encoding, counts come from the statistics record
+    with (path / "suite.mcap").open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics is not None
+    for cid, ch in summary.channels.items():
+        msgtype, _m, n, _s = SUITE[ch.topic]
+        assert summary.schemas[ch.schema_id].name == msgtype
+        assert summary.schemas[ch.schema_id].encoding == "ros2msg"
+        assert ch.message_encoding == "cdr" and "offered_qos_profiles" in ch.metadata
+        assert summary.statistics.channel_message_counts[cid] == n
 
 
 def test_metadata_yaml_version_9_jazzy_format(tmp_path: Path) -> None:
