@@ -269,6 +269,23 @@ def test_monte_carlo_bit_for_bit(mc, tmp_path):
     assert d["cases"][0]["metrics"]["rls"]["mass"]["amv"] > 0
 
 
+def test_monte_carlo_spawned_workers_equal_in_process_over_two_levels(monkeypatch):
+    """Spawned workers start with empty caches (no fork inheritance) and two noise levels share
+    one clean window: a 2-level study with spawned workers equals the in-process one, bit for
+    bit, bounds included."""
+    from payload_id.evaluation import montecarlo
+
+    cfg = MonteCarloConfig(runs=2, seed=50, noise_levels=(0.01, 0.05), sensor_sets=("full",),
+                           methods=("batch_ls",))
+    ref = run_monte_carlo(cfg, progress=False)
+    monkeypatch.setattr(montecarlo.multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    got = run_monte_carlo(replace(cfg, workers=2), progress=False)
+    assert got.to_json(timings=False) == ref.to_json(timings=False)
+    a, b = ref.case("full", 0.01), ref.case("full", 0.05)
+    assert a.crlb["nuisance"] == pytest.approx([x / 5 for x in b.crlb["nuisance"]], rel=1e-12)
+    assert not np.array_equal(a.estimates("batch_ls"), b.estimates("batch_ls"))
+
+
 def test_ml_beats_the_baselines_on_mad_at_5_percent(mc):
     case = mc.case("full", 0.05)
     ml = case.metrics("ml")
