@@ -739,7 +739,13 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
     from payload_id.model import PAPER_PLANT
 
     w = _windows(_record(full, "paper", 1.8), 1.8, 0.0, [0])[0]
-    u, ys, ysc = alts._scaled(w)
+    cfg = _config(full, "paper")
+    # the chain's own scaled data and Markov parameters (pipeline.realize, as identify runs it);
+    # SRIM gets the same unit-RMS data (_Alternatives._scaled is this scaling)
+    front = realize(w, cfg, Estimate())
+    if front is None:
+        raise RuntimeError("the paper chain cannot realize the noise-free benchmark window")
+    u, ys, ysc = front.u, front.ys, front.y_scale
     options = {"method": "srim", "horizon": horizon, "order": 6, "find": "AC"}
 
     def srim_realization():
@@ -748,14 +754,9 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
             return alts.mdof.system(u, ys, dt=DT, **options)
 
     a, _, c, _ = srim_realization()
-    cfg = _config(full, "paper")
-    # the chain's own scaled data and Markov parameters (pipeline.realize, as identify runs it)
-    front = realize(w, cfg, Estimate())
-    if front is None:
-        raise RuntimeError("the paper chain cannot realize the noise-free benchmark window")
     p, df = front.okid.observer_order, cfg.direct_feedthrough
-    regressor = observer_regressor(front.u, front.ys, p, df).T
-    target = front.ys[:, p:].T
+    regressor = observer_regressor(u, ys, p, df).T
+    target = ys[:, p:].T
     h0 = hankel(front.okid.markov, cfg.era_alpha, cfg.era_beta)
     # a smaller Hankel matrix also shrinks the SVD (the paper's 5 x 5, widened to beta = 8 so
     # that the model order and the gap above it exist with one input)
@@ -1363,10 +1364,8 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
                 text = (f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
                         f"ms for the whole paper chain, less than the {_f(back)} ms of the "
                         "back end every method shares")
-            if "floor_ms" in sp:
-                text += (f"; the back end with the OKID least squares and the ERA Hankel SVD "
-                         f"as implemented take {_f(sp['floor_ms'])} ms")
-            parts.append(text)
+            parts.append(text + f"; the back end with the OKID least squares and the ERA "
+                         f"Hankel SVD as implemented take {_f(sp['floor_ms'])} ms")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "
@@ -1732,11 +1731,12 @@ def render_markdown(r: dict[str, Any]) -> str:
                  _ms(tm["back_end"])],
                 ["SRIM total (realization + back end)", _ms(tm["srim_total"])],
                 ["payload_id paper chain (validation, OKID, ERA, back end, checks)",
-                 _ms(tm["paper_chain"])]]
-                + ([[f"of it: the OKID least squares alone ({' x '.join(map(str, sp['regressor_shape']))}"
-                     " regressor)", _ms(tm["okid_least_squares"])],
-                    [f"of it: the ERA Hankel SVD alone ({' x '.join(map(str, sp['hankel_shape']))})",
-                     _ms(tm["era_svd"])]] if "era_svd" in tm else []))
+                 _ms(tm["paper_chain"])],
+                [f"of it: the OKID least squares alone "
+                 f"({' x '.join(map(str, sp['regressor_shape']))} regressor)",
+                 _ms(tm["okid_least_squares"])],
+                [f"of it: the ERA Hankel SVD alone ({' x '.join(map(str, sp['hankel_shape']))})",
+                 _ms(tm["era_svd"])]])
             L.append("")
             ours_front = tm["paper_chain"]["median_ms"] - tm["back_end"]["median_ms"]
             if sp["left_ms"] > 0:
@@ -1749,24 +1749,23 @@ def render_markdown(r: dict[str, Any]) -> str:
                           f"OKID and ERA take {_f(ours_front)} ms on top)")
             L.append(f"3x faster than SRIM means the paper chain in {_f(sp['needed_ms'])} ms; "
                      f"{budget}. {_noisy_srim_text(sv)}")
-            if "floor_ms" in sp:
-                verdict = ("more than" if sp["floor_ms"] > sp["needed_ms"] else "within")
-                al, be = sp["era"]
-                sal, sbe = sp["small_hankel"]
-                small_ms = tm["paper_chain_small_hankel"]["median_ms"]
-                L.append("")
-                L.append(f"The back end, the OKID least squares and the SVD of the alpha = {al}, "
-                         f"beta = {be} Hankel matrix, as implemented (numpy's SVD-based lstsq, "
-                         f"the full thin SVD), take {_f(sp['floor_ms'])} ms together: {verdict} "
-                         f"the {_f(sp['needed_ms'])} ms budget. Cheaper factorizations exist "
-                         "(QR for the least squares, only the leading singular triplets); they "
-                         "would not remove the back end. A smaller Hankel matrix also shrinks the "
-                         f"SVD: with alpha = {sal}, beta = {sbe} (the paper's 5 x 5, widened so "
-                         f"that order {sp['model_order']} exists with one input) the chain takes "
-                         f"{_f(small_ms)} ms (SRIM's time / its time = "
-                         f"{_f(tm['srim_total']['median_ms'] / small_ms)}); "
-                         f"{_chain_text(sp['chains']['paper_chain_small_hankel'])} (alpha = {al}, "
-                         f"beta = {be}: {_chain_text(sp['chains']['paper_chain'])}).")
+            verdict = ("more than" if sp["floor_ms"] > sp["needed_ms"] else "within")
+            al, be = sp["era"]
+            sal, sbe = sp["small_hankel"]
+            small_ms = tm["paper_chain_small_hankel"]["median_ms"]
+            L.append("")
+            L.append(f"The back end, the OKID least squares and the SVD of the alpha = {al}, "
+                     f"beta = {be} Hankel matrix, as implemented (numpy's SVD-based lstsq, "
+                     f"the full thin SVD), take {_f(sp['floor_ms'])} ms together: {verdict} "
+                     f"the {_f(sp['needed_ms'])} ms budget. Cheaper factorizations exist "
+                     "(QR for the least squares, only the leading singular triplets); they "
+                     "would not remove the back end. A smaller Hankel matrix also shrinks the "
+                     f"SVD: with alpha = {sal}, beta = {sbe} (the paper's 5 x 5, widened so "
+                     f"that order {sp['model_order']} exists with one input) the chain takes "
+                     f"{_f(small_ms)} ms (SRIM's time / its time = "
+                     f"{_f(tm['srim_total']['median_ms'] / small_ms)}); "
+                     f"{_chain_text(sp['chains']['paper_chain_small_hankel'])} (alpha = {al}, "
+                     f"beta = {be}: {_chain_text(sp['chains']['paper_chain'])}).")
             L.append("")
         md = alt.get("mdof_defaults")
         if md:

@@ -284,9 +284,9 @@ def test_invalid_parameter_raises_naming_it(node_cls, params, name):
 def test_discovery_quiet_parameter_default_and_value():
     """The node carries the parameter the start-up wait reads (host_simulator; the DDS test
     test_simulator_start_waits_until_every_output_topic_stopped_matching sets it to 1 s)."""
-    from payload_id.ros.runtime import DISCOVERY_QUIET_S
+    from payload_id.nodes.simulator import DEFAULT_DISCOVERY_QUIET_S
 
-    assert SimulatorNode({"linear": True}).discovery_quiet == DISCOVERY_QUIET_S == 0.1
+    assert SimulatorNode({"linear": True}).discovery_quiet == DEFAULT_DISCOVERY_QUIET_S == 0.1
     assert SimulatorNode({"linear": True, "discovery_quiet": 2.5}).discovery_quiet == 2.5
     # without a start-up wait the quiet time is irrelevant and not checked against the timeout
     assert SimulatorNode({"linear": True, "wait_timeout": 1.0,

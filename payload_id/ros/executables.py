@@ -133,8 +133,8 @@ def _check_sensor_sets(parsed: Any, own: str) -> None:
     files = [s.path for s in parsed.parameter_sources if isinstance(s, ParamsFile)]
     me = parsed.node_name(own)
     ns = parsed.namespace("", me)
-    names = {own: me, ("identifier" if own == "simulator" else "simulator"):
-             ("identifier" if own == "simulator" else "simulator")}
+    other = "identifier" if own == "simulator" else "simulator"
+    names = {own: me, other: other}
     if not all(any(has_section(f, n, ns) for f in files) for n in names.values()):
         return
     check_sensor_consistency(parsed.parameters(names["simulator"], ns),

@@ -72,12 +72,6 @@ WAIT_POLL_S = 0.01
 #: for a progress-reporting consumer to announce itself ready (its readers then have matched
 #: the simulator's writers too, so not even the first sample is treated as history).
 SETTLE_S = 0.5
-#: Simulator start-up: the matched-subscriber counts of *every* output topic must have been
-#: unchanged this long [s] before the first step (default of the simulator's
-#: ``discovery_quiet`` parameter). A subscriber's readers match one by one (SEDP), so a
-#: recorder matched on joint_states may match payload/truth a few ms later; at a high
-#: real_time_factor its first truth samples would otherwise go out before it listens.
-DISCOVERY_QUIET_S = DEFAULT_DISCOVERY_QUIET_S
 #: The simulator logs this (info or warn) on every path into its first step; tools that watch
 #: its log for the start (the soak, the benchmark) look for it.
 SIMULATION_STARTS = "starting the simulation"
@@ -330,9 +324,11 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
       signals work) until joint_states and link_states each have n matched subscribers, then
       up to :data:`SETTLE_S` for a progress-reporting consumer to say it is ready, and
       until no output topic has gained or lost a matched subscriber for
-      ``node.discovery_quiet`` s (default :data:`DISCOVERY_QUIET_S`; the other readers of those
-      subscribers have matched too; a subscriber that creates a reader later than that still
-      misses the first samples).
+      ``node.discovery_quiet`` s (default
+      :data:`~payload_id.nodes.simulator.DEFAULT_DISCOVERY_QUIET_S`). A subscriber's readers
+      match one by one (SEDP): a recorder matched on joint_states may match payload/truth a
+      few ms later, and at a high real_time_factor its first truth samples would otherwise go
+      out before it listens; a reader created later than the quiet time still misses them.
     - ``real_time_factor > 0``: step k is due at ``k * period_s / real_time_factor`` wall
       seconds after the first; a timer (period ``max(period_s / rtf, MIN_TICK_S)``) publishes
       every due step, so the average rate is exact; behind by more than
@@ -350,7 +346,7 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
     ack_every = int(getattr(node, "ack_every", 100))
     wait_count = int(getattr(node, "wait_for_subscribers", 0))
     wait_timeout = float(getattr(node, "wait_timeout", 30.0))
-    quiet_s = float(getattr(node, "discovery_quiet", DISCOVERY_QUIET_S))
+    quiet_s = float(getattr(node, "discovery_quiet", DEFAULT_DISCOVERY_QUIET_S))
     flow = _FlowControl(runtime, getattr(node, "max_backlog", DEFAULT_MAX_BACKLOG),
                         period_s * 1e9, wait_timeout)
     outputs = _Outputs(runtime, list(node.OUTPUT_TOPICS))
