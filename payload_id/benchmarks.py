@@ -64,7 +64,7 @@ from payload_id.ros.runtime import SIMULATION_STARTS
 #: Truth of the benchmark windows (the paper's payload, Table 1).
 TRUE_MASS, TRUE_INERTIA = 100.0, 200.0
 DT = 1e-3
-METHODS = ("paper", "modal", "ml")
+METHODS = ("paper", "modal", "ml", "frequency")
 #: The issue's targets.
 TARGET_MODAL_MS = 20.0
 TARGET_REFINED_MS = 500.0
@@ -569,7 +569,8 @@ def _alt_methods(plan: Plan, alts: _Alternatives, full) -> dict[str, tuple[str, 
         cfg = _config(full, m)
         out[f"payload_id {m}"] = (
             {"paper": "OKID p = 1 (auto), ERA alpha = beta = 40, order 6",
-             "modal": "defaults", "ml": "defaults (modal stage + ML)"}[m],
+             "modal": "defaults", "ml": "defaults (modal stage + ML)",
+             "frequency": "defaults (subspace start h = 4, variable projection)"}[m],
             lambda w, cfg=cfg: _est_summary(identify(w, cfg)))
     if alts.mdof is not None:
         for h in plan.srim_horizons:
@@ -1615,13 +1616,13 @@ def render_markdown(r: dict[str, Any]) -> str:
             ms = w["methods"]
             rows.append([f"{w['window_s']:g}", w["samples"], _ms(ms["paper"]["time"]),
                          _ms(ms["modal"]["time"]), _ms(ms["ml"]["time"]),
-                         _ms(ms["ml"].get("refine_only")),
+                         _ms(ms["ml"].get("refine_only")), _ms(ms["frequency"]["time"]),
                          str((ms["ml"].get("ml_iterations") or ["-"])[-1]),
                          " / ".join(",".join(ms[k]["statuses"]) for k in METHODS),
                          " / ".join(_f(ms[k]["mass_err_pct"]) for k in METHODS)])
-        L += _table(["window s", "samples", "paper", "modal", "ml", "ml refine",
-                     "ml iterations", "status paper/modal/ml", "mass error % paper/modal/ml"],
-                    rows)
+        L += _table(["window s", "samples", "paper", "modal", "ml", "ml refine", "frequency",
+                     "ml iterations", f"status {'/'.join(METHODS)}",
+                     f"mass error % {'/'.join(METHODS)}"], rows)
         L.append("")
         cold = lat["cold_first_call_ms"]
         L.append("First call in the process (cold caches: mode-shape integrals, output-error "
@@ -1642,16 +1643,16 @@ def render_markdown(r: dict[str, Any]) -> str:
         L.append(f"### Against the number of output channels (1.8 s paper window, noise "
                  f"{ch['setup']['noise']:g})")
         L.append("")
-        L += _table(["channels", "sensors", "paper", "modal", "ml", "status paper/modal/ml"],
-                    [[x["channels"], x["sensors"], _ms(x["methods"]["paper"]["time"]),
-                      _ms(x["methods"]["modal"]["time"]), _ms(x["methods"]["ml"]["time"]),
+        L += _table(["channels", "sensors", *METHODS, f"status {'/'.join(METHODS)}"],
+                    [[x["channels"], x["sensors"],
+                      *(_ms(x["methods"][k]["time"]) for k in METHODS),
                       " / ".join(",".join(x["methods"][k]["statuses"]) for k in METHODS)]
                      for x in ch["rows"]])
         L.append("")
         L.append("### Peak memory per call (tracemalloc: numpy and Python allocations, MiB)")
         L.append("")
-        L += _table(["window s", "paper", "modal", "ml"],
-                    [[f"{x['window_s']:g}", x["paper"], x["modal"], x["ml"]]
+        L += _table(["window s", *METHODS],
+                    [[f"{x['window_s']:g}", *(x.get(k, "-") for k in METHODS)]
                      for x in lat["peak_memory_mib"]])
         L.append("")
     elif "error" in lat:

@@ -289,7 +289,7 @@ def test_dead_channel_is_an_error_in_every_window(clean, tmp_path):
     assert [w.status for w in res.windows] == ["ERROR"] * 4 and res.estimates == []
 
 
-@pytest.mark.parametrize("method", ["paper", "modal", "ml"])
+@pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
 def test_saturated_channel_is_an_error(clean, method, tmp_path):
     def clip(v):
         limit = 0.5 * np.max(np.abs(v))
@@ -351,7 +351,7 @@ def _with_absolute_noise(steps, reference, level=0.05, seed=1):
     return out
 
 
-@pytest.mark.parametrize("method", ["modal", "ml"])
+@pytest.mark.parametrize("method", ["modal", "ml", "frequency"])
 def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path):
     """The sensors' noise stays that of the nominal run (5 % of its RMS) while the torque is
     100x (uncertain: WARN) or 1000x (uninformative: ERROR, withheld) weaker."""
@@ -363,7 +363,7 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path
         est_diags = [d for d in diagnostics(pubs) if status_of(d) in ("OK", "WARN", "ERROR")]
         assert est_diags and all(d.level >= level for d in est_diags), \
             [(d.level, d.message) for d in est_diags]
-        assert all("excitation too weak for the window" in d.message for d in est_diags)
+        assert all("excitation too weak for the window" in d.message for d in est_diags), [d.message for d in est_diags]
         if level == 2:
             assert published(pubs) == []
             _, res = replay_messages(messages(_with_absolute_noise(weak, reference)), tmp_path,
@@ -372,10 +372,14 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path
             assert all(w.status == "ERROR" and "excitation too weak" in "; ".join(w.reasons)
                        for w in res.windows)
         else:
-            assert len(published(pubs)) == len(est_diags)  # WARN estimates are published
+            # WARN estimates are published, ERROR ones withheld (the frequency method, which
+            # needs two modes, may find only one here)
+            warned = sum(d.level == 1 for d in est_diags)
+            assert len(published(pubs)) == warned
+            assert method == "frequency" or warned == len(est_diags)
             node, pubs = run_node(messages(_with_absolute_noise(weak, reference)),
                                   **{"identification.method": method, "publish_warn": False})
-            assert published(pubs) == [] and node.counters.warnings == len(est_diags)
+            assert published(pubs) == [] and node.counters.warnings == warned
 
 
 # --- bags --------------------------------------------------------------------------------------

@@ -21,7 +21,8 @@ from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
 
-METHODS = ("paper", "modal", "ml")  # modal: identification/robust.py, ml: identification/refine.py
+METHODS = ("paper", "modal", "ml", "frequency")
+# modal: identification/robust.py, ml: identification/refine.py, frequency: identification/frequency.py
 
 
 @dataclass(frozen=True)
@@ -320,6 +321,9 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
     if config.method == "ml":
         from payload_id.identification.refine import identify_ml
         return identify_ml(window, config)
+    if config.method == "frequency":
+        from payload_id.identification.frequency import identify_frequency
+        return identify_frequency(window, config)
     est = Estimate(method=config.method)
     dt = check_window(window, config, est)
     if dt is None:
@@ -404,7 +408,8 @@ def warm_up(config: IdentifierConfig | None = None, dt: float = 1e-3, seconds: f
     if bad:
         raise ValueError(f"unknown method(s) {bad}; choose from {METHODS}")
     for name in ("scipy.linalg", "scipy.signal", "scipy.optimize", "scipy.stats",
-                 "payload_id.identification.robust", "payload_id.identification.refine"):
+                 "payload_id.identification.robust", "payload_id.identification.refine",
+                 "payload_id.identification.frequency"):
         importlib.import_module(name)
     from payload_id.simulation import PaperBurst, simulate
 

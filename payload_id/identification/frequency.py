@@ -1,0 +1,543 @@
+"""The fast method (``method="frequency"``): payload from the identified eigenfrequencies and the
+rigid-body inertia, in about a millisecond per 1.8 s window.
+
+The paper reads the payload from (lambda^2 M0(m_e, J_e) + K) psi = 0 (Eq. 47) and so needs the
+mode shapes psi, which a realization loses first under noise (docs/sensitivity.md). This method
+uses only what a window fixes best, each with its standard deviation:
+
+1. Start. A small subspace realization (block Hankel matrices of ``h`` rows of the unit-RMS
+   outputs and torque, the torque's row space projected out, the 2N-dimensional dominant
+   subspace, A from its shift invariance; SRIM in the correlation form of Juang 1997) gives
+   every mode's frequency roughly. Each physically possible band of flexible mode j (payloads
+   in [0, inf)) takes the realized frequency nearest its centre.
+2. Frequencies by variable projection. Every channel is fitted by linear least squares on the
+   exact ZOH modal basis of :func:`payload_id.identification.robust.modal_basis` at the current
+   frequencies (rigid 1, t; per flexible mode its damped cos / sin and its forced responses F, G
+   to the torque), extended by d/dw of each mode's four columns. One Gauss-Newton step of the
+   variable-projection criterion sum_i |P_perp(w) y_i|^2 / s_i^2 (Kaufman's Jacobian, from the
+   Schur complement of the derivative columns) moves every frequency, and its Fisher
+   information gives the frequencies' covariance. Two passes from the subspace start (a third
+   when the second still moves a frequency by more than half an SD); a mode the realization
+   missed enters at the model's frequency for the first pass's payload.
+3. Rigid inertia. The rigid mode of M0 q'' + K q = e1 tau is q = e1 / M11 times the double
+   integral of the torque (K e1 = 0), so the coefficient of the rigid forced columns F_0, G_0 in
+   channel i is kappa (Cd[i, 0], Cv[i, 0]) with kappa = 1 / M11(m_e, J_e),
+   M11 = rho L^3 / 3 + m_e L^2 + J_e. kappa is estimated (weighted least squares over the
+   channels, from the Schur complement of F_0, G_0 against the other columns) when the window
+   determines it: a single sinusoid does not (its rigid and flexible forced responses span the
+   same two functions), a PRBS does.
+4. Payload. Each identified frequency satisfies det(K - w_j^2 M0(m_e, J_e)) = 0; with
+   M0 = M_link + m_e a a^T + J_e b b^T and S_j = [a b]^T (K - w_j^2 M_link)^-1 [a b] this is
+   the bilinear equation 1 - w^2 S_aa m_e - w^2 S_bb J_e + w^4 det(S) m_e J_e = 0. With
+   kappa's linear equation, (m_e, J_e) minimise the sum of squared equations, each divided by
+   its SD (the frequency SD times d(equation)/dw), by Gauss-Newton from the best closed-form
+   solution of any two of them (a quadratic).
+
+Exact for noise-free data of the linear plant (every equation holds at the true payload); under
+noise its error follows from the frequencies' SDs (docs/accuracy.md). It reads the payload from
+where the linear model puts every identified mode, the 990 rad/s one included, so it shares the
+ML's fragility on the nonlinear plant (``modal`` does not). The misfit of the payload equations
+(chi-square with n_equations - 2 dof) and the mode assignment are checked and flagged.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from payload_id.identification.estimate import ERROR, WARN, Estimate, inverse_information
+from payload_id.identification.refine import OutputErrorModel
+from payload_id.identification.robust import (ModalBasis, _omega_band, _stat_tests_apply,
+                                              modal_basis, option, output_error_model)
+
+#: why a window may not resolve the modes the method needs (appended to its failures)
+WEAK = "excitation too weak for the window, or too much noise"
+#: block rows of the start's subspace realization (4 x 6 channels: a 24 x 24 eigenproblem)
+SUBSPACE_ROWS = 4
+#: a pass's frequency step below this many SDs ends the variable projection after pass two
+SETTLED_SD = 0.5
+MAX_PASSES = 3
+#: relative SD below which a frequency counts as known to rounding (noise-free data)
+SD_FLOOR = 1e-10
+#: an identified frequency this many SDs from the model's at the payload is restarted once
+RESTART_GAP_SD = 5.0
+
+
+class FrequencyMethodError(ValueError):
+    """The window does not determine the payload through the frequency method."""
+
+
+# --------------------------------------------------------------------------------------------
+# 1. start: a small subspace realization
+# --------------------------------------------------------------------------------------------
+def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
+                         rows: int = SUBSPACE_ROWS) -> np.ndarray:
+    """Continuous-time eigenvalues [1/s] of an ``order``-state realization of torque ``u`` (K,)
+    to outputs ``y`` (m, K), both scaled to unit RMS first: with Y, U the block Hankel matrices
+    of ``rows`` block rows, R_hh = Y Y^T - Y U^T (U U^T)^+ U Y^T; its ``order`` dominant
+    eigenvectors O span the extended observability matrix; A = O_up^+ O_down."""
+    m, K = y.shape
+    if rows * m <= order:
+        raise FrequencyMethodError(f"{rows} block rows of {m} outputs cannot hold {order} states")
+    ys = y / np.sqrt(np.maximum(np.mean(y**2, axis=1), 1e-300))[:, None]
+    us = u / math.sqrt(max(float(np.mean(u**2)), 1e-300))
+    n = K - rows + 1
+    z = np.empty((rows * (m + 1), n))
+    for i in range(rows):
+        z[i * m:(i + 1) * m] = ys[:, i:i + n]
+        z[rows * m + i] = us[i:i + n]
+    g = z @ z.T
+    hm = rows * m
+    ryu, ruu = g[:hm, hm:], g[hm:, hm:]
+    lam_u, vec_u = np.linalg.eigh(ruu)
+    keep = lam_u > lam_u[-1] * 1e-10
+    t = ryu @ vec_u[:, keep]
+    rhh = g[:hm, :hm] - (t / lam_u[keep]) @ t.T
+    _, vec = np.linalg.eigh(rhh)
+    obs = vec[:, -order:]
+    a = np.linalg.lstsq(obs[:-m], obs[m:], rcond=None)[0]
+    return np.log(np.linalg.eigvals(a).astype(complex)) / dt
+
+
+def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],
+                 rigid_frequency: float, nyquist: float) -> dict[int, float]:
+    """{mode j: undamped-frequency estimate}: per band of flexible mode j (1-based), the
+    oscillating realized eigenvalue in it nearest the band's geometric centre (each used once)."""
+    w = np.abs(eigenvalues)
+    cand = sorted(float(x) for x, lam in zip(w, eigenvalues)
+                  if lam.imag > 1e-9 * max(x, 1.0) and rigid_frequency <= x < 0.98 * nyquist)
+    out: dict[int, float] = {}
+    for j, (lo, hi) in enumerate(bands, start=1):
+        inside = [x for x in cand if lo <= x <= hi and x not in out.values()]
+        if inside:
+            centre = math.sqrt(lo * hi)
+            out[j] = min(inside, key=lambda x: abs(math.log(x / centre)))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# 2.-3. variable projection on the modal basis
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FrequencyFit:
+    """One pass: frequencies after the Gauss-Newton step and their covariance (rad/s), kappa =
+    1 / M11 and its SD (None when the window does not determine it), noise SD per channel."""
+
+    omegas: dict[int, float]
+    covariance: np.ndarray
+    step_sd: np.ndarray
+    kappa: tuple[float, float] | None
+    noise_sd: np.ndarray
+
+    @property
+    def sd(self) -> dict[int, float]:
+        return {j: math.sqrt(self.covariance[k, k]) for k, j in enumerate(self.omegas)}
+
+
+def _pinv_sym(g: np.ndarray, rel: float = 1e-12) -> tuple[np.ndarray, int]:
+    lam, vec = np.linalg.eigh(g)
+    keep = lam > lam[-1] * rel
+    return (vec[:, keep] / lam[keep]) @ vec[:, keep].T, int(keep.sum())
+
+
+def _mode_columns(basis: ModalBasis, j: int) -> list[int]:
+    """Columns (cos, sin, F, G) of flexible mode j, in the order of its d/dw columns."""
+    k_free = basis.free_modes.index(j)
+    k_forced = basis.forced_modes.index(j)
+    n_free = 2 + 2 * len(basis.free_modes)
+    return [2 + 2 * k_free, 3 + 2 * k_free, n_free + 2 * k_forced, n_free + 2 * k_forced + 1]
+
+
+def fit_frequencies(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
+                    omegas: dict[int, float]) -> FrequencyFit:
+    """One variable-projection pass at the flexible frequencies ``omegas`` {mode: rad/s}."""
+    m, K = y.shape
+    modes = sorted(omegas)
+    om = np.zeros(model.n_dof)
+    for j in modes:
+        om[j] = omegas[j]
+    tau_col = bool(np.any(model.ca != 0))
+    basis = modal_basis(om, model.zeta, model.dt, u, modes, [0] + modes, tau_col,
+                        deriv_mode=modes)
+    z, sc = basis.b, basis.scale
+    gram = z.T @ z
+    h = y @ z
+    deriv = [c for j in modes for c in basis.deriv_columns(j)]
+    nb = deriv[0]
+    gb = gram[:nb, :nb]
+    gbi, rank = _pinv_sym(gb)
+    cb = h[:, :nb] @ gbi                                  # min-norm coefficients (m, nb)
+    resid2 = np.einsum("ij,ij->i", y, y) - np.einsum("ij,ij->i", cb, h[:, :nb])
+    rms2 = np.mean(y**2, axis=1)
+    s2 = np.maximum(resid2 / max(K - rank, 1), 1e-26 * rms2 + 1e-300)
+    gdb = gram[nb:, :nb]
+    sdd = gram[nb:, nb:] - gdb @ gbi @ gdb.T               # D^T P_perp D
+    hd = h[:, nb:] - cb @ gdb.T                            # D^T P_perp y_i
+    # mode j's coefficients in the units of its derivative columns: the fitted signal's
+    # derivative d/dw_j sum c col = (these) . (derivative columns)
+    cm = [cb[:, _mode_columns(basis, j)] / sc[_mode_columns(basis, j)]
+          * sc[basis.deriv_columns(j)] for j in modes]
+    f = len(modes)
+    fisher = np.empty((f, f))
+    grad = np.empty(f)
+    for a in range(f):
+        da = slice(4 * a, 4 * a + 4)
+        grad[a] = np.sum(np.einsum("ik,ik->i", cm[a], hd[:, da]) / s2)
+        for b in range(a, f):
+            db = slice(4 * b, 4 * b + 4)
+            fisher[a, b] = fisher[b, a] = np.sum(
+                np.einsum("ik,kl,il->i", cm[a], sdd[da, db], cm[b]) / s2)
+    try:
+        cov = inverse_information(fisher)
+    except np.linalg.LinAlgError:
+        cov = np.full((f, f), np.inf)
+    step = cov @ grad if np.all(np.isfinite(cov)) else np.zeros(f)
+    # rounding floor: noise-free data would give SDs of 1e-14 rad/s and meaningless weights
+    floor = np.array([SD_FLOOR * omegas[j] for j in modes])
+    cov = cov + np.diag(floor**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        step_sd = np.abs(step) / np.sqrt(np.diag(cov))
+    new = {j: float(omegas[j] + step[k]) for k, j in enumerate(modes)}
+    return FrequencyFit(new, cov, step_sd, _rigid_kappa(model, basis, gb, h, s2),
+                        np.sqrt(s2))
+
+
+def _rigid_kappa(model: OutputErrorModel, basis: ModalBasis, gb: np.ndarray, h: np.ndarray,
+                 s2: np.ndarray) -> tuple[float, float] | None:
+    """kappa = 1 / M11 and its SD from the rigid forced columns (F_0, G_0), or None when the
+    other columns nearly span them (the window does not determine kappa)."""
+    n_free = 2 + 2 * len(basis.free_modes)
+    rig = [n_free, n_free + 1]
+    others = [c for c in range(gb.shape[0]) if c not in rig]
+    goi, _ = _pinv_sym(gb[np.ix_(others, others)])
+    gro = gb[np.ix_(rig, others)]
+    srr = gb[np.ix_(rig, rig)] - gro @ goi @ gro.T
+    if np.linalg.eigvalsh(srr)[0] <= 1e-8 * max(gb[rig[0], rig[0]], gb[rig[1], rig[1]]):
+        return None
+    hr = h[:, rig] - h[:, others] @ goi @ gro.T
+    # channel i's rigid coefficients in scaled-column units: kappa (Cd[i,0], Cv[i,0]) * scale
+    v = np.column_stack([model.cd[:, 0], model.cv[:, 0]]) * basis.scale[rig][None, :]
+    seen = np.any(v != 0, axis=1)
+    if not seen.any():
+        return None
+    num = float(np.sum(np.einsum("ik,ik->i", v, hr)[seen] / s2[seen]))
+    den = float(np.sum(np.einsum("ik,kl,il->i", v, srr, v)[seen] / s2[seen]))
+    if not den > 0:
+        return None
+    return num / den, 1.0 / math.sqrt(den)
+
+
+# --------------------------------------------------------------------------------------------
+# 4. payload from the characteristic equations
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PayloadEquations:
+    """One row 1 - alpha m - beta J + gamma m J = 0 per identified frequency (``coef`` (F, 3):
+    alpha, beta, gamma; ``dcoef``: their derivatives d/dw, for the rows' SDs), the frequencies'
+    SDs, and kappa's equation 1 / (M11_link + a0^2 m + b0^2 J) = kappa when known."""
+
+    modes: tuple[int, ...]
+    coef: np.ndarray
+    dcoef: np.ndarray
+    sd: np.ndarray
+    kappa: tuple[float, float] | None
+    m11_link: float
+    a0sq: float
+    b0sq: float
+
+    @property
+    def count(self) -> int:
+        return len(self.modes) + (self.kappa is not None)
+
+    @classmethod
+    def build(cls, model: OutputErrorModel, omegas: dict[int, float], sd: dict[int, float],
+              kappa: tuple[float, float] | None) -> "PayloadEquations":
+        a0sq, b0sq = float(model.a_m[0, 0]), float(model.a_j[0, 0])
+        u = np.column_stack([model.a_m[:, 0] / math.sqrt(a0sq), model.a_j[:, 0] / math.sqrt(b0sq)])
+
+        def coef(w: float) -> list[float]:
+            s = u.T @ np.linalg.solve(model.stiffness - w * w * model.m_link, u)
+            w2 = w * w
+            return [w2 * s[0, 0], w2 * s[1, 1], w2 * w2 * (s[0, 0] * s[1, 1] - s[0, 1] ** 2)]
+
+        modes = tuple(j for j in sorted(omegas) if math.isfinite(sd[j]) and sd[j] > 0)
+        rows, drows = [], []
+        for j in modes:
+            w = omegas[j]
+            h = 1e-6 * w
+            rows.append(coef(w))
+            drows.append([(p - q) / (2 * h) for p, q in zip(coef(w + h), coef(w - h))])
+        return cls(modes, np.array(rows, float).reshape(-1, 3), np.array(drows, float).reshape(-1, 3),
+                   np.array([sd[j] for j in modes], float), kappa, float(model.m_link[0, 0]),
+                   a0sq, b0sq)
+
+    def without(self, mode: int) -> "PayloadEquations":
+        keep = [k for k, j in enumerate(self.modes) if j != mode]
+        return replace(self, modes=tuple(self.modes[k] for k in keep), coef=self.coef[keep],
+                       dcoef=self.dcoef[keep], sd=self.sd[keep])
+
+    def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(whitened residuals (count,), their Jacobian (count, 2)) at payload ``theta``; a
+        frequency row is divided by its SD, |d(row)/dw| sd_w, at ``theta``."""
+        m, j = float(theta[0]), float(theta[1])
+        al, be, ga = self.coef.T
+        dal, dbe, dga = self.dcoef.T
+        e = 1.0 - al * m - be * j + ga * m * j
+        s = np.abs(-dal * m - dbe * j + dga * m * j) * self.sd
+        s = np.where(s > 0, s, np.inf)
+        r = e / s
+        jac = np.column_stack([(ga * j - al) / s, (ga * m - be) / s])
+        if self.kappa is not None:
+            k, sk = self.kappa
+            m11 = self.m11_link + self.a0sq * m + self.b0sq * j
+            r = np.append(r, (1.0 / m11 - k) / sk)
+            jac = np.vstack([jac, [-self.a0sq / (m11 * m11 * sk), -self.b0sq / (m11 * m11 * sk)]])
+        return r, jac
+
+    def pair_solutions(self) -> list[np.ndarray]:
+        """Positive closed-form solutions of every two equations (each pair: a quadratic)."""
+        al, be, ga = self.coef.T
+        polys = []
+        n = len(self.modes)
+        for a in range(n):
+            for b in range(a + 1, n):
+                polys.append(("ff", a, b, [al[b] * ga[a] - ga[b] * al[a],
+                                           -ga[a] - al[b] * be[a] + be[b] * al[a] + ga[b],
+                                           be[a] - be[b]]))
+        if self.kappa is not None and self.kappa[0] > 0:
+            c = 1.0 / self.kappa[0] - self.m11_link
+            r = self.a0sq / self.b0sq
+            for a in range(n):
+                polys.append(("kf", a, c, [-ga[a] * r, -al[a] + be[a] * r + ga[a] * c / self.b0sq,
+                                           1.0 - be[a] * c / self.b0sq]))
+        out = []
+        for kind, a, other, poly in polys:
+            if not np.all(np.isfinite(poly)) or not np.any(poly):
+                continue
+            for root in np.roots(poly):
+                if abs(root.imag) > 1e-9 * abs(root) or not root.real > 0:
+                    continue
+                m = float(root.real)
+                if kind == "ff":
+                    den = be[a] - ga[a] * m
+                    jj = (1.0 - al[a] * m) / den if den != 0 else math.nan
+                else:
+                    jj = (other - self.a0sq * m) / self.b0sq
+                if jj > 0 and math.isfinite(jj):
+                    out.append(np.array([m, jj]))
+        return out
+
+    def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(payload, its covariance, chi-square of the whitened residuals): Gauss-Newton from the
+        best closed-form pair solution."""
+        if self.count < 2:
+            raise FrequencyMethodError(
+                f"{self.count} payload equation(s) (identified frequencies "
+                f"{list(self.modes)}{', rigid inertia' if self.kappa else ''}): two are needed "
+                f"({WEAK})")
+        starts = self.pair_solutions()
+        if not starts:
+            raise FrequencyMethodError("no positive payload satisfies any two of the payload "
+                                       "equations (identified frequencies inconsistent with the "
+                                       "model)")
+        with np.errstate(over="ignore", invalid="ignore"):
+            costs = [float(np.sum(self.residuals(t)[0] ** 2)) for t in starts]
+        if not np.isfinite(min(costs)):
+            raise FrequencyMethodError("the payload equations have no finite solution")
+        theta = starts[int(np.argmin(costs))]
+        cost = min(costs)
+        lam = 1e-6
+        for _ in range(50):
+            r, jac = self.residuals(theta)
+            jtj, g = jac.T @ jac, jac.T @ r
+            moved = False
+            for _ in range(30):
+                try:
+                    step = -np.linalg.solve(jtj + lam * np.diag(np.diag(jtj)), g)
+                except np.linalg.LinAlgError:
+                    lam *= 10
+                    continue
+                cand = theta + step
+                if np.all(cand > 0):
+                    c = float(np.sum(self.residuals(cand)[0] ** 2))
+                    if c <= cost:
+                        theta, cost, moved = cand, c, True
+                        break
+                lam *= 10
+            lam = max(lam / 10, 1e-12)
+            if not moved or np.all(np.abs(step) <= 1e-13 * np.abs(theta)):
+                break
+        r, jac = self.residuals(theta)
+        try:
+            cov = inverse_information(jac.T @ jac)
+        except np.linalg.LinAlgError:
+            cov = np.full((2, 2), np.inf)
+        return theta, cov, float(r @ r)
+
+
+# --------------------------------------------------------------------------------------------
+# the stage and the Estimate
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FrequencyStageResult:
+    """The payload, its covariance, the equations' chi-square and dof, the last pass's fit, the
+    modes the subspace start found, the passes run and the model's frequencies at the payload."""
+
+    theta: np.ndarray
+    covariance: np.ndarray
+    chi2: float
+    dof: int
+    fit: FrequencyFit
+    equations: PayloadEquations
+    started: dict[int, float]
+    passes: int
+    omega_model: np.ndarray
+
+
+def _passes(model: OutputErrorModel, u: np.ndarray, y: np.ndarray, omegas: dict[int, float]):
+    """Variable-projection passes from ``omegas`` until settled: (fit, equations, payload,
+    covariance, chi-square, model frequencies at the payload, passes)."""
+    nyq = math.pi / model.dt
+    passes = 0
+    while True:
+        passes += 1
+        fit = fit_frequencies(model, u, y, omegas)
+        eqs = PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa)
+        theta, cov, chi2 = eqs.solve()
+        om_model = model.frequencies(theta)
+        missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
+        settled = passes >= 2 and not missing and bool(np.all(fit.step_sd <= SETTLED_SD))
+        if settled or passes >= MAX_PASSES:
+            return fit, eqs, theta, cov, chi2, om_model, passes
+        omegas = dict(fit.omegas)
+        for j in missing:  # a mode the start missed: at the model's frequency for this payload
+            if 0 < om_model[j] < 0.98 * nyq:
+                omegas[j] = float(om_model[j])
+
+
+def _chi2_limit(dof: int) -> float:
+    """The chi-square value a consistent fit exceeds with probability 1e-4 (inf for dof 0)."""
+    if dof <= 0:
+        return math.inf
+    import scipy.stats
+
+    return float(scipy.stats.chi2.isf(1e-4, dof))
+
+
+def _gaps(fit: FrequencyFit, om_model: np.ndarray) -> dict[int, float]:
+    """|model frequency at the payload - identified frequency| / SD per identified mode."""
+    return {j: abs(om_model[j] - w) / fit.sd[j] for j, w in fit.omegas.items()}
+
+
+def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
+                    rigid_frequency: float = 2.0, rows: int = SUBSPACE_ROWS) -> FrequencyStageResult:
+    """Payload (m_e, J_e) from torque ``u`` (K,) and outputs ``y`` (m, K): see the module.
+
+    When the model at the payload misses an identified frequency by more than
+    :data:`RESTART_GAP_SD` SDs (the start took a spurious mode for it), that mode is restarted
+    once at the model's frequency for the payload of the other equations; the restart is kept
+    when it fits better."""
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    bands = [_omega_band(model, j, rigid_frequency) for j in range(1, model.n_dof)]
+    lam = subspace_eigenvalues(u, y, model.dt, 2 * model.n_dof, rows)
+    started = assign_modes(lam, bands, rigid_frequency, math.pi / model.dt)
+    if not started:
+        raise FrequencyMethodError("the subspace start found no oscillating mode in any "
+                                   f"flexible mode's possible band ({WEAK})")
+    run = _passes(model, u, y, dict(started))
+    passes = run[-1]
+    chi2_limit = _chi2_limit(max(run[1].count - 2, 0))
+    gaps = _gaps(run[0], run[5])
+    if run[1].count > 2 and (max(gaps.values()) > RESTART_GAP_SD or run[4] > chi2_limit):
+        # the mode whose equation the others disagree with most: restart it once at the model's
+        # frequency for the payload of the other equations
+        best = None
+        for j in run[1].modes:
+            try:
+                theta_j, _, chi2_j = run[1].without(j).solve()
+            except (FrequencyMethodError, np.linalg.LinAlgError):
+                continue
+            if best is None or chi2_j < best[0]:
+                best = (chi2_j, j, theta_j)
+        if best is not None:
+            _, j, theta_j = best
+            omegas = dict(run[0].omegas)
+            omegas[j] = float(model.frequencies(theta_j)[j])
+            try:
+                again = _passes(model, u, y, omegas)
+                passes += again[-1]
+                if again[4] < run[4]:
+                    run = again
+            except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
+                pass
+    fit, eqs, theta, cov, chi2, om_model, _ = run
+    return FrequencyStageResult(theta, cov, chi2, max(eqs.count - 2, 0), fit, eqs, started,
+                                passes, om_model)
+
+
+def identify_frequency(window, config, checked_dt: float | None = None) -> Estimate:
+    """``identify(window, config)`` for ``method="frequency"``: see the module docstring."""
+    import time
+
+    from payload_id.identification.pipeline import check_window, record_span
+    from payload_id.identification.robust import model_modes
+
+    t0 = time.perf_counter()
+    est = Estimate(method="frequency")
+    if checked_dt is None:
+        dt = check_window(window, config, est, observer=False)
+        if dt is None:
+            return est
+    else:
+        dt = checked_dt
+        record_span(window, est)
+    model = output_error_model(config.plant, config.sensors, dt)
+    try:
+        res = frequency_stage(model, window.tau, window.y, config.rigid_frequency,
+                              int(option(config, "frequency_subspace_rows", SUBSPACE_ROWS)))
+    except (FrequencyMethodError, np.linalg.LinAlgError, ValueError) as exc:
+        est.flag(ERROR, f"frequency method failed: {exc}")
+        return est
+    identified = {j: (complex(-model.zeta * w, w * math.sqrt(1 - model.zeta ** 2)), "")
+                  for j, w in res.fit.omegas.items()}
+    est.modes = model_modes(model, res.theta, identified, None, config.rigid_frequency)
+    est.order = 2 * model.n_dof
+    q = est.quality
+    q["frequency_passes"] = float(res.passes)
+    q["payload_equations"] = float(res.equations.count)
+    q["payload_equations_chi2"] = res.chi2
+    if res.fit.kappa is not None:
+        q["rigid_inverse_inertia"], q["rigid_inverse_inertia_sd"] = res.fit.kappa
+    for j, w in res.fit.omegas.items():
+        q[f"omega_identified:{j}"] = w
+        q[f"omega_identified_sd:{j}"] = res.fit.sd[j]
+    for name, s in zip(config.sensors.names, res.fit.noise_sd):
+        q[f"noise_sd:{name}"] = float(s)
+    if not est.set_payload(res.theta[0], res.theta[1], res.covariance):
+        return est
+    est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
+                         config.max_relative_sd)
+    if est.status == ERROR:
+        return est
+    # each identified frequency must be the model's frequency of the mode it was assigned to
+    gaps = _gaps(res.fit, res.omega_model)
+    q["frequency_gap_sd"] = float(max(gaps.values()))
+    rms = np.sqrt(np.mean(window.y**2, axis=1))
+    noise_rel = float(np.max(res.fit.noise_sd / np.where(rms > 0, rms, 1.0)))
+    q["noise_relative_max"] = noise_rel
+    gmax = float(option(config, "max_frequency_gap_sd", 5.0))
+    bad = [f"mode {j}: identified {res.fit.omegas[j]:.6g} rad/s, model {res.omega_model[j]:.6g} "
+           f"rad/s ({g:.3g} SD)" for j, g in gaps.items() if g > gmax]
+    stats = _stat_tests_apply(noise_rel, float(option(config, "mismatch_floor", 1e-5)))
+    if stats and res.chi2 > _chi2_limit(res.dof):
+        est.flag(WARN, f"model mismatch: the payload equations disagree (chi-square "
+                 f"{res.chi2:.3g} on {res.dof} dof; identified frequencies "
+                 + ", ".join(f"{w:.6g}" for w in res.fit.omegas.values()) + " rad/s"
+                 + (", rigid inertia 1/M11" if res.fit.kappa else "") + ")")
+    if bad and stats:
+        est.flag(WARN, "model mismatch: the model with the estimate misses identified "
+                 "frequencies: " + "; ".join(bad))
+    est.quality["seconds"] = time.perf_counter() - t0
+    return est

@@ -1,0 +1,131 @@
+"""The frequency method (identification/frequency.py): exact on noise-free data, its pieces
+against closed forms, its accuracy under noise against its own SDs, and its diagnostics."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from payload_id.identification import IdentifierConfig, Window, identify
+from payload_id.identification.frequency import (PayloadEquations, assign_modes,
+                                                 frequency_stage, subspace_eigenvalues)
+from payload_id.identification.robust import output_error_model
+from payload_id.model import PAPER_PLANT, ManipulatorModel, full_state_sensors, strain_gauge_sensors
+from payload_id.simulation import PaperBurst, Prbs, add_noise, simulate
+
+FULL = full_state_sensors(2)
+TRUTH = (PAPER_PLANT.payload_mass, PAPER_PLANT.payload_inertia)
+
+
+def _window(sensors, excitation, noise=0.0, seed=0, seconds=1.8, plant=PAPER_PLANT):
+    rec = simulate(ManipulatorModel(plant), sensors, excitation, seconds, 1e-3)
+    y, _ = add_noise(rec.y, noise, seed)
+    return Window(rec.t, rec.tau, y, sensors.names)
+
+
+def _cfg(sensors=FULL, **kw):
+    return IdentifierConfig(PAPER_PLANT, sensors, method="frequency", **kw)
+
+
+def _err(est) -> float:
+    return max(abs(est.mass / TRUTH[0] - 1), abs(est.inertia / TRUTH[1] - 1))
+
+
+@pytest.mark.parametrize("excitation", [PaperBurst(), Prbs(amplitude=20.0, bit_time=0.01, seed=0)],
+                         ids=["paper", "prbs"])
+def test_noise_free_windows_give_the_payload_to_rounding(excitation) -> None:
+    est = identify(_window(FULL, excitation), _cfg())
+    assert est.status == "OK", est.reasons
+    assert _err(est) < 1e-8
+
+
+def test_strain_gauge_sensors_noise_free() -> None:
+    sensors = strain_gauge_sensors()
+    est = identify(_window(sensors, PaperBurst()), _cfg(sensors))
+    assert est.status == "OK", est.reasons
+    assert _err(est) < 1e-7
+
+
+def test_subspace_start_finds_both_flexible_frequencies() -> None:
+    w = _window(FULL, PaperBurst())
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    lam = subspace_eigenvalues(w.tau, w.y, 1e-3, 6)
+    truth = model.frequencies(TRUTH)
+    bands = [(2.0, 400.0), (900.0, 1800.0)]
+    found = assign_modes(lam, bands, 2.0, math.pi / 1e-3)
+    assert set(found) == {1, 2}
+    for j in (1, 2):
+        assert found[j] == pytest.approx(truth[j], rel=1e-7)
+
+
+def test_payload_equations_hold_at_the_true_payload_and_solve_back() -> None:
+    """det(K - w^2 M0(m, J)) = 0 at the model's own frequencies, kappa = 1 / M11: the residuals
+    vanish at the truth, the closed-form pairs contain it and the solve returns it."""
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    w = model.frequencies(TRUTH)
+    m11 = ManipulatorModel(PAPER_PLANT).mass_matrix_at(*TRUTH)[0, 0]
+    eqs = PayloadEquations.build(model, {1: w[1], 2: w[2]}, {1: 1e-3, 2: 1e-3},
+                                 (1.0 / m11, 1e-6))
+    r, _ = eqs.residuals(np.array(TRUTH))
+    assert np.max(np.abs(r)) < 1e-4  # in SDs of 1e-3 rad/s: 1e-7 rad/s, eigh rounding
+    pairs = eqs.pair_solutions()
+    assert any(np.allclose(p, TRUTH, rtol=1e-8) for p in pairs)
+    theta, cov, chi2 = eqs.solve()
+    assert theta == pytest.approx(TRUTH, rel=1e-8)
+    assert chi2 < 1e-12
+    # a wrong third equation is seen: the misfit grows
+    bad = PayloadEquations.build(model, {1: w[1], 2: w[2]}, {1: 1e-3, 2: 1e-3},
+                                 (1.05 / m11, 1e-6))
+    assert bad.solve()[2] > 100.0
+
+
+def test_one_equation_is_an_error() -> None:
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    eqs = PayloadEquations.build(model, {1: 29.4}, {1: 1e-3}, None)
+    with pytest.raises(ValueError, match="two are needed"):
+        eqs.solve()
+
+
+def test_error_under_noise_matches_its_standard_deviation() -> None:
+    """10 windows at 1 % noise: the errors are unbiased and their spread is what the reported
+    SDs say (each normalised error within 4 SD, RMS of the normalised errors in [0.4, 2.5])."""
+    zs, errs = [], []
+    for seed in range(10):
+        est = identify(_window(FULL, PaperBurst(), 0.01, seed), _cfg())
+        assert est.status == "OK", est.reasons
+        zs += [(est.mass - TRUTH[0]) / est.sd_mass, (est.inertia - TRUTH[1]) / est.sd_inertia]
+        errs.append(_err(est))
+    zs = np.array(zs)
+    assert np.max(np.abs(zs)) < 4.0
+    assert 0.4 < math.sqrt(np.mean(zs**2)) < 2.5
+    assert np.median(errs) < 1e-3  # the paper chain is tens of % off here (docs/sensitivity.md)
+
+
+def test_inconsistent_equations_are_flagged_not_returned_silently() -> None:
+    """A model whose link is 1 % softer than the plant's: the frequencies and the rigid inertia
+    disagree (PRBS, where the rigid inertia is determined), so the estimate carries the model
+    mismatch. 5 % softer: the estimate is not OK either (here: its SD is flagged)."""
+    prbs = Prbs(amplitude=20.0, bit_time=0.01, seed=0)
+    for factor, noise in ((1.01, 0.0), (1.01, 0.01), (1.05, 0.01)):
+        stiff = PAPER_PLANT.__class__(**{**PAPER_PLANT.__dict__,
+                                         "youngs_modulus": PAPER_PLANT.youngs_modulus * factor})
+        est = identify(_window(FULL, prbs, noise, 0, plant=stiff), _cfg())
+        assert est.status != "OK", (factor, noise)
+        if factor == 1.01:
+            assert any("payload equations disagree" in r for r in est.reasons), est.reasons
+
+
+def test_stage_reports_passes_and_equations() -> None:
+    w = _window(FULL, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.01, 1)
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    res = frequency_stage(model, w.tau, w.y)
+    assert 2 <= res.passes <= 6
+    assert res.fit.kappa is not None  # a PRBS determines the rigid inertia
+    assert res.equations.count == 3 and res.dof == 1
+    m11 = ManipulatorModel(PAPER_PLANT).mass_matrix_at(*TRUTH)[0, 0]
+    k, sk = res.fit.kappa
+    assert abs(k - 1.0 / m11) < 4 * sk
+    # the paper's single sinusoid does not determine it
+    w2 = _window(FULL, PaperBurst(), 0.01, 1)
+    assert frequency_stage(model, w2.tau, w2.y).fit.kappa is None
