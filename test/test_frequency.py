@@ -129,3 +129,30 @@ def test_stage_reports_passes_and_equations() -> None:
     # the paper's single sinusoid does not determine it
     w2 = _window(FULL, PaperBurst(), 0.01, 1)
     assert frequency_stage(model, w2.tau, w2.y).fit.kappa is None
+
+
+def test_nonlinear_plant_is_flagged_by_the_forced_response_test() -> None:
+    """The paper's sinusoid gives two frequencies for two unknowns (no redundancy): on the
+    nonlinear plant the estimate is ~24 % off and only the forced-response test can see it."""
+    rec = simulate(ManipulatorModel(PAPER_PLANT), FULL, PaperBurst(), 1.8, 1e-3, linear=False)
+    est = identify(Window(rec.t, rec.tau, rec.y, FULL.names), _cfg())
+    assert est.status == "WARN"
+    assert any("forced response" in r for r in est.reasons), est.reasons
+    assert est.quality["forced_response_chi2"] > 1e6
+    # the linear plant passes the same test, noise-free and at 5 % noise
+    for noise in (0.0, 0.05):
+        ok = identify(_window(FULL, PaperBurst(), noise, 3), _cfg())
+        assert ok.status == "OK", ok.reasons
+        assert ok.quality["forced_response_chi2"] < 3 * ok.quality["forced_response_dof"] + 10
+
+
+def test_strain_gauges_under_noise_never_ok_when_wrong() -> None:
+    """Encoder + gyro + 3 strain gauges at 5 % noise: the small realization misses the first
+    mode, the periodogram start takes over; whatever comes out is either within 3 SD of the
+    truth or not OK."""
+    sensors = strain_gauge_sensors()
+    for seed in range(4):
+        est = identify(_window(sensors, PaperBurst(), 0.05, seed), _cfg(sensors))
+        if est.status == "OK":
+            assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
+            assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia

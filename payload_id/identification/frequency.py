@@ -41,6 +41,7 @@ ML's fragility on the nonlinear plant (``modal`` does not). The misfit of the pa
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -48,8 +49,8 @@ import numpy as np
 
 from payload_id.identification.estimate import ERROR, WARN, Estimate, inverse_information
 from payload_id.identification.refine import OutputErrorModel
-from payload_id.identification.robust import (ModalBasis, _omega_band, _stat_tests_apply,
-                                              modal_basis, option, output_error_model)
+from payload_id.identification.robust import (_omega_band, _zoh_mode, option, output_error_model,
+                                              zoh_mode_sensitivity)
 
 #: why a window may not resolve the modes the method needs (appended to its failures)
 WEAK = "excitation too weak for the window, or too much noise"
@@ -121,18 +122,69 @@ def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FrequencyFit:
-    """One pass: frequencies after the Gauss-Newton step and their covariance (rad/s), kappa =
-    1 / M11 and its SD (None when the window does not determine it), noise SD per channel."""
+    """One pass: frequencies after the Gauss-Newton step and their covariance (rad/s), each
+    step in SDs, kappa = 1 / M11 and its SD (None when the window does not determine it),
+    noise SD per channel."""
 
     omegas: dict[int, float]
     covariance: np.ndarray
     step_sd: np.ndarray
     kappa: tuple[float, float] | None
     noise_sd: np.ndarray
+    resid2: np.ndarray  # |P_perp y_i|^2 per channel at the pass's (not the stepped) frequencies
+    basis_omegas: dict[int, float]  # the pass's frequencies (where its basis was built)
+
+    @property
+    def settled(self) -> bool:
+        return bool(np.all(self.step_sd <= SETTLED_SD))
 
     @property
     def sd(self) -> dict[int, float]:
         return {j: math.sqrt(self.covariance[k, k]) for k, j in enumerate(self.omegas)}
+
+
+class WindowBasis:
+    """The window's part of the modal basis that does not depend on the frequencies (rigid
+    1, t, F_0, G_0 and, with accelerometers, tau), built once per window; :meth:`columns` adds
+    every flexible mode's (cos, sin, F, G) and their d/dw (the layout of
+    :func:`payload_id.identification.robust.modal_basis`, functions from its
+    :func:`~payload_id.identification.robust.zoh_mode_sensitivity`)."""
+
+    def __init__(self, model: OutputErrorModel, u: np.ndarray, n_modes: int):
+        K = u.size
+        self.model, self.u, self.K = model, u, K
+        self.t = np.arange(K) * model.dt
+        f0, g0 = _zoh_mode(0.0, 0.0, model.dt, u)
+        fixed = [np.ones(K), self.t, f0, g0] + ([u] if np.any(model.ca != 0) else [])
+        self.n_fixed = len(fixed)
+        self.buffer = np.empty((K, self.n_fixed + 8 * n_modes), order="F")  # columns contiguous
+        for k, col in enumerate(fixed):
+            self.buffer[:, k] = col
+        self.current: tuple[float, ...] | None = None  # the frequencies the buffer holds
+
+    def columns(self, omegas: list[float]) -> tuple[np.ndarray, int]:
+        """(columns (K, n_fixed + 8 F): fixed, then (cos, sin, F, G) per mode, then their
+        d/dw in the same order; the index of the first derivative column)."""
+        zeta, t = self.model.zeta, self.t
+        n0, f = self.n_fixed, len(omegas)
+        z = self.buffer[:, :n0 + 8 * f]
+        if tuple(omegas) == self.current:
+            return z, n0 + 4 * f
+        self.current = tuple(omegas)
+        rz = math.sqrt(1.0 - zeta * zeta)
+        for k, w in enumerate(omegas):
+            x = (w * rz) * t
+            c, sn = np.cos(x), np.sin(x)
+            if zeta > 0:
+                e = np.exp(-zeta * w * t)
+                c, sn = e * c, e * sn
+            fk, gk, dfk, dgk = zoh_mode_sensitivity(w, zeta, self.model.dt, self.u)
+            b0, d0 = n0 + 4 * k, n0 + 4 * f + 4 * k
+            z[:, b0], z[:, b0 + 1], z[:, b0 + 2], z[:, b0 + 3] = c, sn, fk, gk
+            z[:, d0] = t * (-zeta * c - rz * sn)
+            z[:, d0 + 1] = t * (-zeta * sn + rz * c)
+            z[:, d0 + 2], z[:, d0 + 3] = dfk, dgk
+        return z, n0 + 4 * f
 
 
 def _pinv_sym(g: np.ndarray, rel: float = 1e-12) -> tuple[np.ndarray, int]:
@@ -141,30 +193,19 @@ def _pinv_sym(g: np.ndarray, rel: float = 1e-12) -> tuple[np.ndarray, int]:
     return (vec[:, keep] / lam[keep]) @ vec[:, keep].T, int(keep.sum())
 
 
-def _mode_columns(basis: ModalBasis, j: int) -> list[int]:
-    """Columns (cos, sin, F, G) of flexible mode j, in the order of its d/dw columns."""
-    k_free = basis.free_modes.index(j)
-    k_forced = basis.forced_modes.index(j)
-    n_free = 2 + 2 * len(basis.free_modes)
-    return [2 + 2 * k_free, 3 + 2 * k_free, n_free + 2 * k_forced, n_free + 2 * k_forced + 1]
-
-
-def fit_frequencies(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
-                    omegas: dict[int, float]) -> FrequencyFit:
+def fit_frequencies(basis: WindowBasis, y: np.ndarray, omegas: dict[int, float]) -> FrequencyFit:
     """One variable-projection pass at the flexible frequencies ``omegas`` {mode: rad/s}."""
+    model = basis.model
     m, K = y.shape
     modes = sorted(omegas)
-    om = np.zeros(model.n_dof)
-    for j in modes:
-        om[j] = omegas[j]
-    tau_col = bool(np.any(model.ca != 0))
-    basis = modal_basis(om, model.zeta, model.dt, u, modes, [0] + modes, tau_col,
-                        deriv_mode=modes)
-    z, sc = basis.b, basis.scale
+    f = len(modes)
+    z, nb = basis.columns([omegas[j] for j in modes])
+    # the normal equations of the column-normalised basis (scaled after the products)
     gram = z.T @ z
-    h = y @ z
-    deriv = [c for j in modes for c in basis.deriv_columns(j)]
-    nb = deriv[0]
+    sc = np.sqrt(np.diag(gram))
+    sc = np.where(sc > 0, sc, 1.0)
+    gram = gram / np.outer(sc, sc)
+    h = (y @ z) / sc
     gb = gram[:nb, :nb]
     gbi, rank = _pinv_sym(gb)
     cb = h[:, :nb] @ gbi                                  # min-norm coefficients (m, nb)
@@ -174,50 +215,41 @@ def fit_frequencies(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     gdb = gram[nb:, :nb]
     sdd = gram[nb:, nb:] - gdb @ gbi @ gdb.T               # D^T P_perp D
     hd = h[:, nb:] - cb @ gdb.T                            # D^T P_perp y_i
-    # mode j's coefficients in the units of its derivative columns: the fitted signal's
-    # derivative d/dw_j sum c col = (these) . (derivative columns)
-    cm = [cb[:, _mode_columns(basis, j)] / sc[_mode_columns(basis, j)]
-          * sc[basis.deriv_columns(j)] for j in modes]
-    f = len(modes)
-    fisher = np.empty((f, f))
-    grad = np.empty(f)
-    for a in range(f):
-        da = slice(4 * a, 4 * a + 4)
-        grad[a] = np.sum(np.einsum("ik,ik->i", cm[a], hd[:, da]) / s2)
-        for b in range(a, f):
-            db = slice(4 * b, 4 * b + 4)
-            fisher[a, b] = fisher[b, a] = np.sum(
-                np.einsum("ik,kl,il->i", cm[a], sdd[da, db], cm[b]) / s2)
+    # mode k's coefficients in the units of its derivative columns: the fitted signal's
+    # derivative d/dw_k sum c col = (these) . (derivative columns)
+    n0 = basis.n_fixed
+    cm = (cb[:, n0:nb] / sc[n0:nb] * sc[nb:]).reshape(m, f, 4)
+    hd = hd.reshape(m, f, 4)
+    grad = np.einsum("ika,ika,i->k", cm, hd, 1.0 / s2)
+    fisher = np.einsum("ika,kalb,ilb,i->kl", cm, sdd.reshape(f, 4, f, 4), cm, 1.0 / s2)
     try:
         cov = inverse_information(fisher)
+        step = cov @ grad
     except np.linalg.LinAlgError:
-        cov = np.full((f, f), np.inf)
-    step = cov @ grad if np.all(np.isfinite(cov)) else np.zeros(f)
+        cov, step = np.full((f, f), np.inf), np.zeros(f)
     # rounding floor: noise-free data would give SDs of 1e-14 rad/s and meaningless weights
-    floor = np.array([SD_FLOOR * omegas[j] for j in modes])
-    cov = cov + np.diag(floor**2)
+    cov = cov + np.diag((SD_FLOOR * np.array([omegas[j] for j in modes]))**2)
     with np.errstate(invalid="ignore", divide="ignore"):
         step_sd = np.abs(step) / np.sqrt(np.diag(cov))
     new = {j: float(omegas[j] + step[k]) for k, j in enumerate(modes)}
-    return FrequencyFit(new, cov, step_sd, _rigid_kappa(model, basis, gb, h, s2),
-                        np.sqrt(s2))
+    return FrequencyFit(new, cov, step_sd, _rigid_kappa(model, gb, h[:, :nb], sc, s2),
+                        np.sqrt(s2), np.maximum(resid2, 0.0), dict(omegas))
 
 
-def _rigid_kappa(model: OutputErrorModel, basis: ModalBasis, gb: np.ndarray, h: np.ndarray,
+def _rigid_kappa(model: OutputErrorModel, gb: np.ndarray, h: np.ndarray, sc: np.ndarray,
                  s2: np.ndarray) -> tuple[float, float] | None:
-    """kappa = 1 / M11 and its SD from the rigid forced columns (F_0, G_0), or None when the
-    other columns nearly span them (the window does not determine kappa)."""
-    n_free = 2 + 2 * len(basis.free_modes)
-    rig = [n_free, n_free + 1]
+    """kappa = 1 / M11 and its SD from the rigid forced columns (F_0, G_0: columns 2, 3), or None
+    when the other columns nearly span them (the window does not determine kappa)."""
+    rig = [2, 3]
     others = [c for c in range(gb.shape[0]) if c not in rig]
     goi, _ = _pinv_sym(gb[np.ix_(others, others)])
     gro = gb[np.ix_(rig, others)]
     srr = gb[np.ix_(rig, rig)] - gro @ goi @ gro.T
-    if np.linalg.eigvalsh(srr)[0] <= 1e-8 * max(gb[rig[0], rig[0]], gb[rig[1], rig[1]]):
+    if np.linalg.eigvalsh(srr)[0] <= 1e-8:  # columns unit-normalised: a relative threshold
         return None
     hr = h[:, rig] - h[:, others] @ goi @ gro.T
     # channel i's rigid coefficients in scaled-column units: kappa (Cd[i,0], Cv[i,0]) * scale
-    v = np.column_stack([model.cd[:, 0], model.cv[:, 0]]) * basis.scale[rig][None, :]
+    v = np.column_stack([model.cd[:, 0], model.cv[:, 0]]) * sc[rig][None, :]
     seen = np.any(v != 0, axis=1)
     if not seen.any():
         return None
@@ -225,7 +257,8 @@ def _rigid_kappa(model: OutputErrorModel, basis: ModalBasis, gb: np.ndarray, h: 
     den = float(np.sum(np.einsum("ik,kl,il->i", v, srr, v)[seen] / s2[seen]))
     if not den > 0:
         return None
-    return num / den, 1.0 / math.sqrt(den)
+    kappa = num / den
+    return kappa, math.hypot(1.0 / math.sqrt(den), SD_FLOOR * kappa)
 
 
 # --------------------------------------------------------------------------------------------
@@ -256,18 +289,20 @@ class PayloadEquations:
         a0sq, b0sq = float(model.a_m[0, 0]), float(model.a_j[0, 0])
         u = np.column_stack([model.a_m[:, 0] / math.sqrt(a0sq), model.a_j[:, 0] / math.sqrt(b0sq)])
 
-        def coef(w: float) -> list[float]:
-            s = u.T @ np.linalg.solve(model.stiffness - w * w * model.m_link, u)
-            w2 = w * w
-            return [w2 * s[0, 0], w2 * s[1, 1], w2 * w2 * (s[0, 0] * s[1, 1] - s[0, 1] ** 2)]
-
         modes = tuple(j for j in sorted(omegas) if math.isfinite(sd[j]) and sd[j] > 0)
         rows, drows = [], []
         for j in modes:
+            # S = U^T G^-1 U with G = K - w^2 M_link, dS/dw = 2 w (G^-1 U)^T M_link (G^-1 U)
             w = omegas[j]
-            h = 1e-6 * w
-            rows.append(coef(w))
-            drows.append([(p - q) / (2 * h) for p, q in zip(coef(w + h), coef(w - h))])
+            x = np.linalg.solve(model.stiffness - w * w * model.m_link, u)
+            (saa, sab), (_, sbb) = u.T @ x
+            (daa, dab), (_, dbb) = (2.0 * w) * (x.T @ model.m_link @ x)
+            w2 = w * w
+            det = saa * sbb - sab * sab
+            ddet = daa * sbb + saa * dbb - 2.0 * sab * dab
+            rows.append([w2 * saa, w2 * sbb, w2 * w2 * det])
+            drows.append([2 * w * saa + w2 * daa, 2 * w * sbb + w2 * dbb,
+                          4 * w2 * w * det + w2 * w2 * ddet])
         return cls(modes, np.array(rows, float).reshape(-1, 3), np.array(drows, float).reshape(-1, 3),
                    np.array([sd[j] for j in modes], float), kappa, float(model.m_link[0, 0]),
                    a0sq, b0sq)
@@ -339,8 +374,8 @@ class PayloadEquations:
         starts = self.pair_solutions()
         if not starts:
             raise FrequencyMethodError("no positive payload satisfies any two of the payload "
-                                       "equations (identified frequencies inconsistent with the "
-                                       "model)")
+                                       "equations: the identified frequencies are inconsistent "
+                                       f"with the model ({WEAK}, or a wrong model)")
         with np.errstate(over="ignore", invalid="ignore"):
             costs = [float(np.sum(self.residuals(t)[0] ** 2)) for t in starts]
         if not np.isfinite(min(costs)):
@@ -379,6 +414,60 @@ class PayloadEquations:
 # --------------------------------------------------------------------------------------------
 # the stage and the Estimate
 # --------------------------------------------------------------------------------------------
+#: relative noise SD below which the forced-response test treats the residual as rounding: the
+#: normal equations drop basis directions below 1e-6 of the largest (1e-12 in the Gram), which
+#: moves residuals at that level (the modal stage's ``mismatch_floor`` is the same 1e-5)
+FORCED_TEST_FLOOR = 1e-5
+
+
+def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
+                         theta: np.ndarray) -> tuple[float, int]:
+    """(chi-square excess, dof): how much worse the data fit when every forced response (rigid
+    and flexible: modal residues g_j (Cd v_j, Cv v_j) at the model's frequencies, tau for
+    accelerometers) is the model's at ``theta`` and only the free vibration (1, t, cos, sin and
+    their d/dw) is fitted, than with the whole basis free. The frequencies and kappa fix none of
+    this when the window has no redundancy (one sinusoid: two frequencies, two unknowns), so it
+    is the check that a linear model with this payload explains the data (the nonlinear plant
+    fails it). ~chi-square(dof) when the model is right."""
+    model = basis.model
+    m, K = y.shape
+    modes = sorted(fit.basis_omegas)
+    f = len(modes)
+    z, nb = basis.columns([fit.basis_omegas[j] for j in modes])
+    n0 = basis.n_fixed
+    omega, v, g = model.modes(theta)
+    pd = model.cd @ v - (model.ca @ v) * (omega**2)[None, :]
+    pv = model.cv @ v - (model.ca @ v) * (2.0 * model.zeta * omega)[None, :]
+    coef = np.zeros((m, z.shape[1]))
+    coef[:, 2], coef[:, 3] = pd[:, 0] * g[0], pv[:, 0] * g[0]
+    if n0 > 4:
+        coef[:, 4] = (model.ca @ v) @ g
+    for k, j in enumerate(modes):
+        b0, d0 = n0 + 4 * k, nb + 4 * k
+        delta = omega[j] - fit.basis_omegas[j]
+        coef[:, b0 + 2], coef[:, b0 + 3] = pd[:, j] * g[j], pv[:, j] * g[j]
+        coef[:, d0 + 2], coef[:, d0 + 3] = delta * pd[:, j] * g[j], delta * pv[:, j] * g[j]
+    free = [0, 1] + [n0 + 4 * k + c for k in range(f) for c in (0, 1)] \
+        + [nb + 4 * k + c for k in range(f) for c in (0, 1)]
+    e = y - coef @ z.T                                       # data minus the model's forced part
+    zf = z[:, free]
+    sf = np.sqrt(np.einsum("ij,ij->j", zf, zf))
+    zf = zf / np.where(sf > 0, sf, 1.0)
+    gf = zf.T @ zf
+    gfi, r_free = _pinv_sym(gf)
+    q = e @ zf
+    left = np.einsum("ij,ij->i", e, e) - np.einsum("ij,jk,ik->i", q, gfi, q)
+    gram = z.T @ z
+    sc = np.sqrt(np.diag(gram))
+    sc = np.where(sc > 0, sc, 1.0)
+    gi, r_all = _pinv_sym(gram / np.outer(sc, sc))
+    hy = (y @ z) / sc
+    full = np.einsum("ij,ij->i", y, y) - np.einsum("ij,jk,ik->i", hy, gi, hy)
+    rms2 = np.mean(y**2, axis=1)
+    s2 = np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * rms2)
+    return float(np.sum((left - full) / s2)), max(m * (r_all - r_free) - 2, 1)
+
+
 @dataclass(frozen=True)
 class FrequencyStageResult:
     """The payload, its covariance, the equations' chi-square and dof, the last pass's fit, the
@@ -393,21 +482,24 @@ class FrequencyStageResult:
     started: dict[int, float]
     passes: int
     omega_model: np.ndarray
+    forced_chi2: float
+    forced_dof: int
 
 
-def _passes(model: OutputErrorModel, u: np.ndarray, y: np.ndarray, omegas: dict[int, float]):
+def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
+            omegas: dict[int, float]):
     """Variable-projection passes from ``omegas`` until settled: (fit, equations, payload,
     covariance, chi-square, model frequencies at the payload, passes)."""
     nyq = math.pi / model.dt
     passes = 0
     while True:
         passes += 1
-        fit = fit_frequencies(model, u, y, omegas)
+        fit = fit_frequencies(basis, y, omegas)
         eqs = PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa)
         theta, cov, chi2 = eqs.solve()
         om_model = model.frequencies(theta)
         missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
-        settled = passes >= 2 and not missing and bool(np.all(fit.step_sd <= SETTLED_SD))
+        settled = passes >= 2 and not missing and fit.settled
         if settled or passes >= MAX_PASSES:
             return fit, eqs, theta, cov, chi2, om_model, passes
         omegas = dict(fit.omegas)
@@ -416,6 +508,7 @@ def _passes(model: OutputErrorModel, u: np.ndarray, y: np.ndarray, omegas: dict[
                 omegas[j] = float(om_model[j])
 
 
+@functools.lru_cache(maxsize=16)
 def _chi2_limit(dof: int) -> float:
     """The chi-square value a consistent fit exceeds with probability 1e-4 (inf for dof 0)."""
     if dof <= 0:
@@ -440,13 +533,28 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     when it fits better."""
     u = np.asarray(u, float)
     y = np.asarray(y, float)
-    bands = [_omega_band(model, j, rigid_frequency) for j in range(1, model.n_dof)]
+    key = ("frequency_bands", float(rigid_frequency))
+    bands = model.derived.get(key)
+    if bands is None:
+        bands = model.derived[key] = [_omega_band(model, j, rigid_frequency)
+                                      for j in range(1, model.n_dof)]
     lam = subspace_eigenvalues(u, y, model.dt, 2 * model.n_dof, rows)
     started = assign_modes(lam, bands, rigid_frequency, math.pi / model.dt)
     if not started:
         raise FrequencyMethodError("the subspace start found no oscillating mode in any "
                                    f"flexible mode's possible band ({WEAK})")
-    run = _passes(model, u, y, dict(started))
+    basis = WindowBasis(model, u, model.n_dof - 1)
+    try:
+        run = _passes(model, basis, y, dict(started))
+    except FrequencyMethodError:
+        # the small realization took something else for the first flexible mode (weakly
+        # observed, e.g. through strain gauges only): start it at the peak of the residual
+        # periodogram instead, as the modal stage does
+        from payload_id.identification.robust import _coarse_frequency
+
+        rms = np.sqrt(np.mean(y**2, axis=1))
+        w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], True, {})
+        run = _passes(model, basis, y, {**started, 1: w1})
     passes = run[-1]
     chi2_limit = _chi2_limit(max(run[1].count - 2, 0))
     gaps = _gaps(run[0], run[5])
@@ -466,15 +574,20 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             omegas = dict(run[0].omegas)
             omegas[j] = float(model.frequencies(theta_j)[j])
             try:
-                again = _passes(model, u, y, omegas)
+                again = _passes(model, basis, y, omegas)
                 passes += again[-1]
-                if again[4] < run[4]:
+                # kept only when it is converged, agrees better with the model and fits the
+                # data at least as well (a wrong model must not pull a frequency off the data)
+                w2 = 1.0 / run[0].noise_sd**2
+                if again[0].settled and again[4] < run[4] and \
+                        float(again[0].resid2 @ w2) <= float(run[0].resid2 @ w2) + 1.0:
                     run = again
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
                 pass
     fit, eqs, theta, cov, chi2, om_model, _ = run
+    forced = forced_response_test(basis, y, fit, theta)
     return FrequencyStageResult(theta, cov, chi2, max(eqs.count - 2, 0), fit, eqs, started,
-                                passes, om_model)
+                                passes, om_model, *forced)
 
 
 def identify_frequency(window, config, checked_dt: float | None = None) -> Estimate:
@@ -530,13 +643,18 @@ def identify_frequency(window, config, checked_dt: float | None = None) -> Estim
     gmax = float(option(config, "max_frequency_gap_sd", 5.0))
     bad = [f"mode {j}: identified {res.fit.omegas[j]:.6g} rad/s, model {res.omega_model[j]:.6g} "
            f"rad/s ({g:.3g} SD)" for j, g in gaps.items() if g > gmax]
-    stats = _stat_tests_apply(noise_rel, float(option(config, "mismatch_floor", 1e-5)))
-    if stats and res.chi2 > _chi2_limit(res.dof):
+    q["forced_response_chi2"], q["forced_response_dof"] = res.forced_chi2, float(res.forced_dof)
+    if res.forced_chi2 > _chi2_limit(res.forced_dof):
+        est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
+                 f"the forced response (chi-square excess {res.forced_chi2:.3g} on "
+                 f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
+    # the SDs have a rounding floor (SD_FLOOR), so both tests hold on noise-free data too
+    if res.chi2 > _chi2_limit(res.dof):
         est.flag(WARN, f"model mismatch: the payload equations disagree (chi-square "
                  f"{res.chi2:.3g} on {res.dof} dof; identified frequencies "
                  + ", ".join(f"{w:.6g}" for w in res.fit.omegas.values()) + " rad/s"
                  + (", rigid inertia 1/M11" if res.fit.kappa else "") + ")")
-    if bad and stats:
+    if bad:
         est.flag(WARN, "model mismatch: the model with the estimate misses identified "
                  "frequencies: " + "; ".join(bad))
     est.quality["seconds"] = time.perf_counter() - t0

@@ -71,8 +71,9 @@ from payload_id.identification.refine import OutputErrorModel, _lfilter
 # --------------------------------------------------------------------------------------------
 # modal basis
 # --------------------------------------------------------------------------------------------
-def _zoh_mode(omega: float, zeta: float, dt: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(F, G): displacement and velocity of x'' + 2 zeta w x' + w^2 x = u (ZOH, from rest)."""
+def _zoh_filter(omega: float, zeta: float, dt: float) -> tuple[list[float], list[float], list[float]]:
+    """(numerator of F, numerator of G, denominator): the ZOH discretization of
+    x'' + 2 zeta w x' + w^2 x = u as second-order filters of u (F displacement, G velocity)."""
     if omega == 0.0:
         a11, a12, a21, a22 = 1.0, dt, 0.0, 1.0
         b1, b2 = 0.5 * dt * dt, dt
@@ -86,9 +87,33 @@ def _zoh_mode(omega: float, zeta: float, dt: float, u: np.ndarray) -> tuple[np.n
         b1 = (1.0 - a11) / omega**2 if zeta > 0 else 2.0 * math.sin(0.5 * omega * dt) ** 2 / omega**2
         b2 = a12
     den = [1.0, -(a11 + a22), a11 * a22 - a12 * a21]
-    f = _lfilter([0.0, b1, a12 * b2 - a22 * b1], den, u)
-    g = _lfilter([0.0, b2, a21 * b1 - a11 * b2], den, u)
-    return f, g
+    return [0.0, b1, a12 * b2 - a22 * b1], [0.0, b2, a21 * b1 - a11 * b2], den
+
+
+def _zoh_mode(omega: float, zeta: float, dt: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(F, G): displacement and velocity of x'' + 2 zeta w x' + w^2 x = u (ZOH, from rest)."""
+    nf, ng, den = _zoh_filter(omega, zeta, dt)
+    return _lfilter(nf, den, u), _lfilter(ng, den, u)
+
+
+def zoh_mode_sensitivity(omega: float, zeta: float, dt: float, u: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(F, G, dF/dw, dG/dw) of :func:`_zoh_mode` (omega > 0) from two all-pole filter passes:
+    with s = u / D and s2 = s / D, F = N_F s and dF/dw = N_F' s - N_F D' s2 (the filters'
+    coefficient derivatives N', D' by central differences of the closed-form coefficients,
+    which are smooth scalars: no difference of filtered signals)."""
+    nf, ng, den = _zoh_filter(omega, zeta, dt)
+    h = 1e-5 * omega
+    p, m = _zoh_filter(omega + h, zeta, dt), _zoh_filter(omega - h, zeta, dt)
+    dnf, dng, dden = ([(a - b) / (2 * h) for a, b in zip(pa, ma)] for pa, ma in zip(p, m))
+    K = u.size
+    s1 = _lfilter([1.0], den, u)
+    s2 = _lfilter([1.0], den, s1)
+    f = np.convolve(s1, nf)[:K]
+    g = np.convolve(s1, ng)[:K]
+    df = np.convolve(s1, dnf)[:K] - np.convolve(s2, np.convolve(nf, dden))[:K]
+    dg = np.convolve(s1, dng)[:K] - np.convolve(s2, np.convolve(ng, dden))[:K]
+    return f, g, df, dg
 
 
 @dataclass
@@ -174,10 +199,8 @@ def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
         c, sn = np.cos(wd * t), np.sin(wd * t)
         dc = e * t * (-zeta * c - rz * sn)
         ds = e * t * (-zeta * sn + rz * c)
-        h = 1e-6 * w
-        fp, gp = _zoh_mode(w + h, zeta, dt, u)
-        fm, gm = _zoh_mode(w - h, zeta, dt, u)
-        quad = [dc, ds, (fp - fm) / (2 * h), (gp - gm) / (2 * h)]
+        _, _, df, dg = zoh_mode_sensitivity(w, zeta, dt, u)
+        quad = [dc, ds, df, dg]
         if cache is not None:
             cache[key] = quad
         cols += quad
