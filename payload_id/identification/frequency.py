@@ -16,9 +16,9 @@ uses only what a window fixes best, each with its standard deviation:
    to the torque), extended by d/dw of each mode's four columns. One Gauss-Newton step of the
    variable-projection criterion sum_i |P_perp(w) y_i|^2 / s_i^2 (Kaufman's Jacobian, from the
    Schur complement of the derivative columns) moves every frequency, and its Fisher
-   information gives the frequencies' covariance. Two passes from the subspace start (a third
-   when the second still moves a frequency by more than half an SD); a mode the realization
-   missed enters at the model's frequency for the first pass's payload.
+   information gives the frequencies' covariance. Passes repeat (at most three) until the step
+   is below half an SD (then the Fisher information of the pass is that of the optimum); a
+   mode the realization missed enters at the model's frequency for the first pass's payload.
 3. Rigid inertia. The rigid mode of M0 q'' + K q = e1 tau is q = e1 / M11 times the double
    integral of the torque (K e1 = 0), so the coefficient of the rigid forced columns F_0, G_0 in
    channel i is kappa (Cd[i, 0], Cv[i, 0]) with kappa = 1 / M11(m_e, J_e),
@@ -133,6 +133,9 @@ class FrequencyFit:
     noise_sd: np.ndarray
     resid2: np.ndarray  # |P_perp y_i|^2 per channel at the pass's (not the stepped) frequencies
     basis_omegas: dict[int, float]  # the pass's frequencies (where its basis was built)
+    #: the pass's normal equations: (Gram of the normalised columns, their products with y,
+    #: column scales, |y_i|^2, index of the first derivative column, samples)
+    normal: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]
 
     @property
     def settled(self) -> bool:
@@ -209,7 +212,8 @@ def fit_frequencies(basis: WindowBasis, y: np.ndarray, omegas: dict[int, float])
     gb = gram[:nb, :nb]
     gbi, rank = _pinv_sym(gb)
     cb = h[:, :nb] @ gbi                                  # min-norm coefficients (m, nb)
-    resid2 = np.einsum("ij,ij->i", y, y) - np.einsum("ij,ij->i", cb, h[:, :nb])
+    yy = np.einsum("ij,ij->i", y, y)
+    resid2 = yy - np.einsum("ij,ij->i", cb, h[:, :nb])
     rms2 = np.mean(y**2, axis=1)
     s2 = np.maximum(resid2 / max(K - rank, 1), 1e-26 * rms2 + 1e-300)
     gdb = gram[nb:, :nb]
@@ -233,7 +237,8 @@ def fit_frequencies(basis: WindowBasis, y: np.ndarray, omegas: dict[int, float])
         step_sd = np.abs(step) / np.sqrt(np.diag(cov))
     new = {j: float(omegas[j] + step[k]) for k, j in enumerate(modes)}
     return FrequencyFit(new, cov, step_sd, _rigid_kappa(model, gb, h[:, :nb], sc, s2),
-                        np.sqrt(s2), np.maximum(resid2, 0.0), dict(omegas))
+                        np.sqrt(s2), np.maximum(resid2, 0.0), dict(omegas),
+                        (gram, h, sc, yy, nb, K))
 
 
 def _rigid_kappa(model: OutputErrorModel, gb: np.ndarray, h: np.ndarray, sc: np.ndarray,
@@ -312,16 +317,21 @@ class PayloadEquations:
         return replace(self, modes=tuple(self.modes[k] for k in keep), coef=self.coef[keep],
                        dcoef=self.dcoef[keep], sd=self.sd[keep])
 
-    def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(whitened residuals (count,), their Jacobian (count, 2)) at payload ``theta``; a
-        frequency row is divided by its SD, |d(row)/dw| sd_w, at ``theta``."""
+    def row_sd(self, theta: np.ndarray) -> np.ndarray:
+        """SD of each frequency row at payload ``theta``: |d(row)/dw| sd_w."""
+        m, j = float(theta[0]), float(theta[1])
+        dal, dbe, dga = self.dcoef.T
+        s = np.abs(-dal * m - dbe * j + dga * m * j) * self.sd
+        return np.where(s > 0, s, np.inf)
+
+    def residuals(self, theta: np.ndarray, row_sd: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """(whitened residuals (count,), their Jacobian (count, 2)) at payload ``theta``; each
+        frequency row divided by its SD (:meth:`row_sd`, at ``theta`` unless given)."""
         m, j = float(theta[0]), float(theta[1])
         al, be, ga = self.coef.T
-        dal, dbe, dga = self.dcoef.T
-        e = 1.0 - al * m - be * j + ga * m * j
-        s = np.abs(-dal * m - dbe * j + dga * m * j) * self.sd
-        s = np.where(s > 0, s, np.inf)
-        r = e / s
+        s = self.row_sd(theta) if row_sd is None else row_sd
+        r = (1.0 - al * m - be * j + ga * m * j) / s
         jac = np.column_stack([(ga * j - al) / s, (ga * m - be) / s])
         if self.kappa is not None:
             k, sk = self.kappa
@@ -331,84 +341,113 @@ class PayloadEquations:
         return r, jac
 
     def pair_solutions(self) -> list[np.ndarray]:
-        """Positive closed-form solutions of every two equations (each pair: a quadratic)."""
-        al, be, ga = self.coef.T
-        polys = []
+        """Positive closed-form solutions of every two equations (each pair: a quadratic in m)."""
+        al, be, ga = (self.coef[:, k].tolist() for k in range(3))
         n = len(self.modes)
+        polys = []  # (c2, c1, c0, J(m))
         for a in range(n):
             for b in range(a + 1, n):
-                polys.append(("ff", a, b, [al[b] * ga[a] - ga[b] * al[a],
-                                           -ga[a] - al[b] * be[a] + be[b] * al[a] + ga[b],
-                                           be[a] - be[b]]))
+                # J from row a, substituted into row b
+                polys.append((al[b] * ga[a] - ga[b] * al[a],
+                              -ga[a] - al[b] * be[a] + be[b] * al[a] + ga[b], be[a] - be[b],
+                              lambda m, a=a: (1.0 - al[a] * m) / (be[a] - ga[a] * m)))
         if self.kappa is not None and self.kappa[0] > 0:
             c = 1.0 / self.kappa[0] - self.m11_link
             r = self.a0sq / self.b0sq
             for a in range(n):
-                polys.append(("kf", a, c, [-ga[a] * r, -al[a] + be[a] * r + ga[a] * c / self.b0sq,
-                                           1.0 - be[a] * c / self.b0sq]))
+                # J = (c - a0^2 m) / b0^2 substituted into row a
+                polys.append((-ga[a] * r, -al[a] + be[a] * r + ga[a] * c / self.b0sq,
+                              1.0 - be[a] * c / self.b0sq,
+                              lambda m, c=c: (c - self.a0sq * m) / self.b0sq))
         out = []
-        for kind, a, other, poly in polys:
-            if not np.all(np.isfinite(poly)) or not np.any(poly):
-                continue
-            for root in np.roots(poly):
-                if abs(root.imag) > 1e-9 * abs(root) or not root.real > 0:
-                    continue
-                m = float(root.real)
-                if kind == "ff":
-                    den = be[a] - ga[a] * m
-                    jj = (1.0 - al[a] * m) / den if den != 0 else math.nan
-                else:
-                    jj = (other - self.a0sq * m) / self.b0sq
-                if jj > 0 and math.isfinite(jj):
-                    out.append(np.array([m, jj]))
+        for c2, c1, c0, j_of in polys:
+            for m in _quadratic_roots(c2, c1, c0):
+                if m > 0:
+                    try:
+                        jj = j_of(m)
+                    except ZeroDivisionError:
+                        continue
+                    if jj > 0 and math.isfinite(jj):
+                        out.append(np.array([m, jj]))
         return out
 
+    def _gauss_newton(self, theta: np.ndarray, row_sd: np.ndarray):
+        """Levenberg-damped Gauss-Newton (positive payloads) with the rows' SDs fixed."""
+        r, jac = self.residuals(theta, row_sd)
+        cost = float(r @ r)
+        lam = 1e-9
+        for _ in range(50):
+            # 2 x 2 normal equations by hand (numpy's solver costs more than the problem)
+            a11, a12, a22 = float(jac[:, 0] @ jac[:, 0]), float(jac[:, 0] @ jac[:, 1]), \
+                float(jac[:, 1] @ jac[:, 1])
+            g1, g2 = float(jac[:, 0] @ r), float(jac[:, 1] @ r)
+            moved = small = False
+            for _ in range(30):
+                d11, d22 = a11 * (1.0 + lam), a22 * (1.0 + lam)
+                det = d11 * d22 - a12 * a12
+                if det > 0:
+                    s1, s2 = -(d22 * g1 - a12 * g2) / det, -(d11 * g2 - a12 * g1) / det
+                    # a step below 1e-4 SD (step' J'J step < 1e-8) ends the iteration
+                    small = a11 * s1 * s1 + 2 * a12 * s1 * s2 + a22 * s2 * s2 < 1e-8
+                    cand = theta + (s1, s2)
+                    if cand[0] > 0 and cand[1] > 0:
+                        rc, jc = self.residuals(cand, row_sd)
+                        cc = float(rc @ rc)
+                        if cc <= cost:
+                            theta, r, jac, cost, moved = cand, rc, jc, cc, True
+                            break
+                    if small:
+                        break
+                lam = max(lam * 10.0, 1e-12)
+            lam = max(lam / 10.0, 1e-12)
+            if not moved or small:
+                break
+        return theta, r, jac, cost
+
     def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """(payload, its covariance, chi-square of the whitened residuals): Gauss-Newton from the
-        best closed-form pair solution."""
+        """(payload, its covariance, chi-square of the whitened residuals): Gauss-Newton
+        (Levenberg-damped, positive) from the best closed-form pair solution."""
         if self.count < 2:
             raise FrequencyMethodError(
                 f"{self.count} payload equation(s) (identified frequencies "
                 f"{list(self.modes)}{', rigid inertia' if self.kappa else ''}): two are needed "
                 f"({WEAK})")
         starts = self.pair_solutions()
-        if not starts:
+        with np.errstate(over="ignore", invalid="ignore"):
+            costs = [float(np.sum(self.residuals(t)[0] ** 2)) for t in starts]
+        if not costs or not np.isfinite(min(costs)):
             raise FrequencyMethodError("no positive payload satisfies any two of the payload "
                                        "equations: the identified frequencies are inconsistent "
                                        f"with the model ({WEAK}, or a wrong model)")
-        with np.errstate(over="ignore", invalid="ignore"):
-            costs = [float(np.sum(self.residuals(t)[0] ** 2)) for t in starts]
-        if not np.isfinite(min(costs)):
-            raise FrequencyMethodError("the payload equations have no finite solution")
         theta = starts[int(np.argmin(costs))]
-        cost = min(costs)
-        lam = 1e-6
-        for _ in range(50):
-            r, jac = self.residuals(theta)
-            jtj, g = jac.T @ jac, jac.T @ r
-            moved = False
-            for _ in range(30):
-                try:
-                    step = -np.linalg.solve(jtj + lam * np.diag(np.diag(jtj)), g)
-                except np.linalg.LinAlgError:
-                    lam *= 10
-                    continue
-                cand = theta + step
-                if np.all(cand > 0):
-                    c = float(np.sum(self.residuals(cand)[0] ** 2))
-                    if c <= cost:
-                        theta, cost, moved = cand, c, True
-                        break
-                lam *= 10
-            lam = max(lam / 10, 1e-12)
-            if not moved or np.all(np.abs(step) <= 1e-13 * np.abs(theta)):
+        # the rows' SDs change slowly with the payload: Gauss-Newton with them fixed (quadratic
+        # convergence), then once more with them at the solution
+        for _ in range(3):
+            sd = self.row_sd(theta)
+            theta, r, jac, cost = self._gauss_newton(theta, sd)
+            if np.allclose(self.row_sd(theta), sd, rtol=1e-6):
                 break
-        r, jac = self.residuals(theta)
         try:
             cov = inverse_information(jac.T @ jac)
         except np.linalg.LinAlgError:
             cov = np.full((2, 2), np.inf)
-        return theta, cov, float(r @ r)
+        return theta, cov, cost
+
+
+def _quadratic_roots(c2: float, c1: float, c0: float) -> list[float]:
+    """Real roots of c2 x^2 + c1 x + c0 (cancellation-free; linear when c2 is negligible)."""
+    if not all(map(math.isfinite, (c2, c1, c0))):
+        return []
+    if abs(c2) <= 1e-14 * (abs(c1) + abs(c0)):
+        return [-c0 / c1] if c1 != 0 else []
+    disc = c1 * c1 - 4.0 * c2 * c0
+    if disc < 0:
+        return []
+    q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))
+    roots = [q / c2]
+    if q != 0:
+        roots.append(c0 / q)
+    return roots
 
 
 # --------------------------------------------------------------------------------------------
@@ -420,7 +459,7 @@ class PayloadEquations:
 FORCED_TEST_FLOOR = 1e-5
 
 
-def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
+def forced_response_test(model: OutputErrorModel, fit: FrequencyFit, n_fixed: int,
                          theta: np.ndarray) -> tuple[float, int]:
     """(chi-square excess, dof): how much worse the data fit when every forced response (rigid
     and flexible: modal residues g_j (Cd v_j, Cv v_j) at the model's frequencies, tau for
@@ -428,17 +467,17 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
     their d/dw) is fitted, than with the whole basis free. The frequencies and kappa fix none of
     this when the window has no redundancy (one sinusoid: two frequencies, two unknowns), so it
     is the check that a linear model with this payload explains the data (the nonlinear plant
-    fails it). ~chi-square(dof) when the model is right."""
-    model = basis.model
-    m, K = y.shape
+    fails it). ~chi-square(dof) when the model is right. Computed on the pass's normal
+    equations (``fit.normal``)."""
+    gram, h, sc, yy, nb, K = fit.normal
+    m = h.shape[0]
     modes = sorted(fit.basis_omegas)
     f = len(modes)
-    z, nb = basis.columns([fit.basis_omegas[j] for j in modes])
-    n0 = basis.n_fixed
+    n0 = n_fixed
     omega, v, g = model.modes(theta)
     pd = model.cd @ v - (model.ca @ v) * (omega**2)[None, :]
     pv = model.cv @ v - (model.ca @ v) * (2.0 * model.zeta * omega)[None, :]
-    coef = np.zeros((m, z.shape[1]))
+    coef = np.zeros((m, gram.shape[0]))     # the model's forced part, physical column units
     coef[:, 2], coef[:, 3] = pd[:, 0] * g[0], pv[:, 0] * g[0]
     if n0 > 4:
         coef[:, 4] = (model.ca @ v) @ g
@@ -447,24 +486,18 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
         delta = omega[j] - fit.basis_omegas[j]
         coef[:, b0 + 2], coef[:, b0 + 3] = pd[:, j] * g[j], pv[:, j] * g[j]
         coef[:, d0 + 2], coef[:, d0 + 3] = delta * pd[:, j] * g[j], delta * pv[:, j] * g[j]
+    coef = coef * sc                        # in the units of the normalised columns
     free = [0, 1] + [n0 + 4 * k + c for k in range(f) for c in (0, 1)] \
         + [nb + 4 * k + c for k in range(f) for c in (0, 1)]
-    e = y - coef @ z.T                                       # data minus the model's forced part
-    zf = z[:, free]
-    sf = np.sqrt(np.einsum("ij,ij->j", zf, zf))
-    zf = zf / np.where(sf > 0, sf, 1.0)
-    gf = zf.T @ zf
-    gfi, r_free = _pinv_sym(gf)
-    q = e @ zf
-    left = np.einsum("ij,ij->i", e, e) - np.einsum("ij,jk,ik->i", q, gfi, q)
-    gram = z.T @ z
-    sc = np.sqrt(np.diag(gram))
-    sc = np.where(sc > 0, sc, 1.0)
-    gi, r_all = _pinv_sym(gram / np.outer(sc, sc))
-    hy = (y @ z) / sc
-    full = np.einsum("ij,ij->i", y, y) - np.einsum("ij,jk,ik->i", hy, gi, hy)
-    rms2 = np.mean(y**2, axis=1)
-    s2 = np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * rms2)
+    # e = y - Z c: |e|^2 and Z_free^T e from the normal equations (cancellation ~1e-16 |y|^2,
+    # far below the test's floor FORCED_TEST_FLOOR^2 |y|^2 / K)
+    ee = yy - 2.0 * np.einsum("ij,ij->i", coef, h) + np.einsum("ij,jk,ik->i", coef, gram, coef)
+    q = h[:, free] - coef @ gram[:, free]
+    gfi, r_free = _pinv_sym(gram[np.ix_(free, free)])
+    left = ee - np.einsum("ij,jk,ik->i", q, gfi, q)
+    gi, r_all = _pinv_sym(gram)
+    full = yy - np.einsum("ij,jk,ik->i", h, gi, h)
+    s2 = np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * yy / K)
     return float(np.sum((left - full) / s2)), max(m * (r_all - r_free) - 2, 1)
 
 
@@ -499,7 +532,7 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         theta, cov, chi2 = eqs.solve()
         om_model = model.frequencies(theta)
         missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
-        settled = passes >= 2 and not missing and fit.settled
+        settled = not missing and fit.settled
         if settled or passes >= MAX_PASSES:
             return fit, eqs, theta, cov, chi2, om_model, passes
         omegas = dict(fit.omegas)
@@ -585,7 +618,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
                 pass
     fit, eqs, theta, cov, chi2, om_model, _ = run
-    forced = forced_response_test(basis, y, fit, theta)
+    forced = forced_response_test(model, fit, basis.n_fixed, theta)
     return FrequencyStageResult(theta, cov, chi2, max(eqs.count - 2, 0), fit, eqs, started,
                                 passes, om_model, *forced)
 
