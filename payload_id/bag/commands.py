@@ -126,7 +126,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
     p.add_argument("--params-file", default=DEFAULT_PARAMS_FILE,
                    help=f"identifier parameters: ROS 2 params file (default {DEFAULT_PARAMS_FILE})")
-    p.add_argument("--method", default=None, help="identification.method (paper, modal, ml)")
+    p.add_argument("--method", default=None, help="identification.method (paper, modal, ml, frequency)")
     p.add_argument("--namespace", default="",
                    help="namespace of the recorded topics (/arm for /arm/joint_states)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the windows as JSON")
