@@ -1,5 +1,5 @@
 """The fast method (``method="frequency"``): payload from the identified eigenfrequencies and the
-rigid-body inertia, in about a millisecond per 1.8 s window.
+rigid-body inertia, in about 4 ms per 1.8 s window (the modal stage: 13-16 ms).
 
 The paper reads the payload from (lambda^2 M0(m_e, J_e) + K) psi = 0 (Eq. 47) and so needs the
 mode shapes psi, which a realization loses first under noise (docs/sensitivity.md). This method
@@ -11,8 +11,8 @@ uses only what a window fixes best, each with its standard deviation:
    every mode's frequency roughly. Each physically possible band of flexible mode j (payloads
    in [0, inf)) takes the realized frequency nearest its centre.
 2. Frequencies by variable projection. Every channel is fitted by linear least squares on the
-   exact ZOH modal basis of :func:`payload_id.identification.robust.modal_basis` at the current
-   frequencies (rigid 1, t; per flexible mode its damped cos / sin and its forced responses F, G
+   modal stage's exact ZOH basis (:func:`payload_id.identification.robust.modal_basis`'s
+   functions, :class:`WindowBasis` here) at the current frequencies (rigid 1, t; per flexible mode its damped cos / sin and its forced responses F, G
    to the torque), extended by d/dw of each mode's four columns. One Gauss-Newton step of the
    variable-projection criterion sum_i |P_perp(w) y_i|^2 / s_i^2 (Kaufman's Jacobian, from the
    Schur complement of the derivative columns) moves every frequency, and its Fisher
@@ -36,8 +36,11 @@ uses only what a window fixes best, each with its standard deviation:
 Exact for noise-free data of the linear plant (every equation holds at the true payload); under
 noise its error follows from the frequencies' SDs (docs/accuracy.md). It reads the payload from
 where the linear model puts every identified mode, the 990 rad/s one included, so it shares the
-ML's fragility on the nonlinear plant (``modal`` does not). The misfit of the payload equations
-(chi-square with n_equations - 2 dof) and the mode assignment are checked and flagged.
+ML's fragility on the nonlinear plant (``modal`` does not). Three checks flag it (WARN): the
+misfit of the payload equations (chi-square with n_equations - 2 dof), the gap between each
+identified frequency and the model's at the estimate, and :func:`forced_response_test` (the
+model's forced response at the estimate must explain the data; the only check left when one
+sinusoid gives two equations for the two unknowns).
 """
 from __future__ import annotations
 
@@ -56,8 +59,9 @@ from payload_id.identification.robust import (_omega_band, _zoh_mode, option, ou
 WEAK = "excitation too weak for the window, or too much noise"
 #: block rows of the start's subspace realization (4 x 6 channels: a 24 x 24 eigenproblem)
 SUBSPACE_ROWS = 4
-#: a pass's frequency step below this many SDs ends the variable projection after pass two
+#: a pass's frequency step below this many SDs ends the variable projection
 SETTLED_SD = 0.5
+#: passes from one start (the restart of a mode that disagrees runs its own)
 MAX_PASSES = 3
 #: relative SD below which a frequency counts as known to rounding (noise-free data)
 SD_FLOOR = 1e-10
@@ -519,10 +523,22 @@ class FrequencyStageResult:
     forced_dof: int
 
 
+@dataclass(frozen=True)
+class _Run:
+    """Passes from one start: the last fit, its payload equations and their solution."""
+
+    fit: FrequencyFit
+    equations: PayloadEquations
+    theta: np.ndarray
+    covariance: np.ndarray
+    chi2: float
+    omega_model: np.ndarray
+    passes: int
+
+
 def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
-            omegas: dict[int, float]):
-    """Variable-projection passes from ``omegas`` until settled: (fit, equations, payload,
-    covariance, chi-square, model frequencies at the payload, passes)."""
+            omegas: dict[int, float]) -> _Run:
+    """Variable-projection passes from ``omegas`` until settled (at most MAX_PASSES)."""
     nyq = math.pi / model.dt
     passes = 0
     while True:
@@ -532,9 +548,8 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         theta, cov, chi2 = eqs.solve()
         om_model = model.frequencies(theta)
         missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
-        settled = not missing and fit.settled
-        if settled or passes >= MAX_PASSES:
-            return fit, eqs, theta, cov, chi2, om_model, passes
+        if (not missing and fit.settled) or passes >= MAX_PASSES:
+            return _Run(fit, eqs, theta, cov, chi2, om_model, passes)
         omegas = dict(fit.omegas)
         for j in missing:  # a mode the start missed: at the model's frequency for this payload
             if 0 < om_model[j] < 0.98 * nyq:
@@ -560,10 +575,11 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
                     rigid_frequency: float = 2.0, rows: int = SUBSPACE_ROWS) -> FrequencyStageResult:
     """Payload (m_e, J_e) from torque ``u`` (K,) and outputs ``y`` (m, K): see the module.
 
-    When the model at the payload misses an identified frequency by more than
-    :data:`RESTART_GAP_SD` SDs (the start took a spurious mode for it), that mode is restarted
-    once at the model's frequency for the payload of the other equations; the restart is kept
-    when it fits better."""
+    ``rows``: block rows of the subspace start. When the model at the payload misses an identified
+    frequency by more than :data:`RESTART_GAP_SD` SDs, or the payload equations' chi-square is
+    improbable (the start took a spurious mode), the mode the other equations disagree with
+    most is restarted once at the model's frequency for their payload; the restart is kept when
+    it has converged, agrees better with the model and fits the data at least as well."""
     u = np.asarray(u, float)
     y = np.asarray(y, float)
     key = ("frequency_bands", float(rigid_frequency))
@@ -588,39 +604,39 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         rms = np.sqrt(np.mean(y**2, axis=1))
         w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], True, {})
         run = _passes(model, basis, y, {**started, 1: w1})
-    passes = run[-1]
-    chi2_limit = _chi2_limit(max(run[1].count - 2, 0))
-    gaps = _gaps(run[0], run[5])
-    if run[1].count > 2 and (max(gaps.values()) > RESTART_GAP_SD or run[4] > chi2_limit):
+    passes = run.passes
+    gaps = _gaps(run.fit, run.omega_model)
+    if run.equations.count > 2 and (max(gaps.values()) > RESTART_GAP_SD
+                                    or run.chi2 > _chi2_limit(run.equations.count - 2)):
         # the mode whose equation the others disagree with most: restart it once at the model's
         # frequency for the payload of the other equations
         best = None
-        for j in run[1].modes:
+        for j in run.equations.modes:
             try:
-                theta_j, _, chi2_j = run[1].without(j).solve()
+                theta_j, _, chi2_j = run.equations.without(j).solve()
             except (FrequencyMethodError, np.linalg.LinAlgError):
                 continue
             if best is None or chi2_j < best[0]:
                 best = (chi2_j, j, theta_j)
         if best is not None:
             _, j, theta_j = best
-            omegas = dict(run[0].omegas)
+            omegas = dict(run.fit.omegas)
             omegas[j] = float(model.frequencies(theta_j)[j])
             try:
                 again = _passes(model, basis, y, omegas)
-                passes += again[-1]
+                passes += again.passes
                 # kept only when it is converged, agrees better with the model and fits the
                 # data at least as well (a wrong model must not pull a frequency off the data)
-                w2 = 1.0 / run[0].noise_sd**2
-                if again[0].settled and again[4] < run[4] and \
-                        float(again[0].resid2 @ w2) <= float(run[0].resid2 @ w2) + 1.0:
+                w2 = 1.0 / run.fit.noise_sd**2
+                if again.fit.settled and again.chi2 < run.chi2 and \
+                        float(again.fit.resid2 @ w2) <= float(run.fit.resid2 @ w2) + 1.0:
                     run = again
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
                 pass
-    fit, eqs, theta, cov, chi2, om_model, _ = run
-    forced = forced_response_test(model, fit, basis.n_fixed, theta)
-    return FrequencyStageResult(theta, cov, chi2, max(eqs.count - 2, 0), fit, eqs, started,
-                                passes, om_model, *forced)
+    forced = forced_response_test(model, run.fit, basis.n_fixed, run.theta)
+    return FrequencyStageResult(run.theta, run.covariance, run.chi2,
+                                max(run.equations.count - 2, 0), run.fit, run.equations, started,
+                                passes, run.omega_model, *forced)
 
 
 def identify_frequency(window, config, checked_dt: float | None = None) -> Estimate:
