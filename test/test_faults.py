@@ -363,7 +363,8 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path
         est_diags = [d for d in diagnostics(pubs) if status_of(d) in ("OK", "WARN", "ERROR")]
         assert est_diags and all(d.level >= level for d in est_diags), \
             [(d.level, d.message) for d in est_diags]
-        assert all("excitation too weak for the window" in d.message for d in est_diags), [d.message for d in est_diags]
+        assert all("excitation too weak for the window" in d.message for d in est_diags), \
+            [d.message for d in est_diags]
         if level == 2:
             assert published(pubs) == []
             _, res = replay_messages(messages(_with_absolute_noise(weak, reference)), tmp_path,

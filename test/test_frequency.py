@@ -156,3 +156,23 @@ def test_strain_gauges_under_noise_never_ok_when_wrong() -> None:
         if est.status == "OK":
             assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
             assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia
+
+
+def test_zoh_mode_sensitivity_is_the_derivative_of_the_mode_response() -> None:
+    """d/dw of the ZOH mode responses (two all-pole passes) against a central difference of
+    the responses themselves, undamped and damped; F, G equal :func:`_zoh_mode`'s."""
+    from payload_id.identification.robust import _zoh_mode, zoh_mode_sensitivity
+
+    u = np.random.default_rng(3).standard_normal(1800)
+    for w, zeta in ((29.4, 0.0), (990.9, 0.0), (29.4, 0.02)):
+        f, g = _zoh_mode(w, zeta, 1e-3, u)
+        f2, g2, df, dg = zoh_mode_sensitivity(w, zeta, 1e-3, u)
+        assert np.max(np.abs(f2 - f)) <= 1e-12 * np.max(np.abs(f))
+        assert np.max(np.abs(g2 - g)) <= 1e-12 * np.max(np.abs(g))
+        h = 1e-6 * w
+        fp, gp = _zoh_mode(w + h, zeta, 1e-3, u)
+        fm, gm = _zoh_mode(w - h, zeta, 1e-3, u)
+        assert np.max(np.abs(df - (fp - fm) / (2 * h))) <= 1e-6 * np.max(np.abs(df))
+        assert np.max(np.abs(dg - (gp - gm) / (2 * h))) <= 1e-6 * np.max(np.abs(dg))
+    with pytest.raises(ValueError, match="omega > 0"):
+        zoh_mode_sensitivity(0.0, 0.0, 1e-3, u)

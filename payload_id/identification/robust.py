@@ -102,6 +102,8 @@ def zoh_mode_sensitivity(omega: float, zeta: float, dt: float, u: np.ndarray
     with s = u / D and s2 = s / D, F = N_F s and dF/dw = N_F' s - N_F D' s2 (the filters'
     coefficient derivatives N', D' by central differences of the closed-form coefficients,
     which are smooth scalars: no difference of filtered signals)."""
+    if not omega > 0:
+        raise ValueError(f"the frequency sensitivity needs omega > 0 rad/s, got {omega}")
     nf, ng, den = _zoh_filter(omega, zeta, dt)
     h = 1e-5 * omega
     p, m = _zoh_filter(omega + h, zeta, dt), _zoh_filter(omega - h, zeta, dt)
