@@ -176,3 +176,18 @@ def test_zoh_mode_sensitivity_is_the_derivative_of_the_mode_response() -> None:
         assert np.max(np.abs(dg - (gp - gm) / (2 * h))) <= 1e-6 * np.max(np.abs(dg))
     with pytest.raises(ValueError, match="omega > 0"):
         zoh_mode_sensitivity(0.0, 0.0, 1e-3, u)
+
+
+def test_accelerometers_noise_free_pass_the_forced_response_test() -> None:
+    """Accelerometers (direct feedthrough: a tau column) with the paper's sinusoid, whose
+    forced columns are nearly collinear: exact payload, and the forced-response excess is at
+    rounding level (it was 400-700 when computed from differences of |y|^2-sized numbers)."""
+    from payload_id.model.sensors import SensorChannel, SensorSet
+
+    sensors = SensorSet((SensorChannel("theta", "encoder"), SensorChannel("theta_dot", "gyro"),
+                         SensorChannel("acc_1", "acceleration", position=0.5),
+                         SensorChannel("acc_2", "acceleration", position=1.0)))
+    est = identify(_window(sensors, PaperBurst()), _cfg(sensors))
+    assert est.status == "OK", est.reasons
+    assert _err(est) < 1e-7
+    assert abs(est.quality["forced_response_chi2"]) < 1e-3

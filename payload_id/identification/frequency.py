@@ -457,13 +457,13 @@ def _quadratic_roots(c2: float, c1: float, c0: float) -> list[float]:
 # --------------------------------------------------------------------------------------------
 # the stage and the Estimate
 # --------------------------------------------------------------------------------------------
-#: relative noise SD below which the forced-response test treats the residual as rounding: the
-#: normal equations drop basis directions below 1e-6 of the largest (1e-12 in the Gram), which
-#: moves residuals at that level (the modal stage's ``mismatch_floor`` is the same 1e-5)
+#: relative noise SD below which the forced-response test treats the residual as rounding (the
+#: simulated and the basis responses of one linear model agree to ~1e-9 of the RMS; the modal
+#: stage's ``mismatch_floor`` is the same 1e-5)
 FORCED_TEST_FLOOR = 1e-5
 
 
-def forced_response_test(model: OutputErrorModel, fit: FrequencyFit, n_fixed: int,
+def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
                          theta: np.ndarray) -> tuple[float, int]:
     """(chi-square excess, dof): how much worse the data fit when every forced response (rigid
     and flexible: modal residues g_j (Cd v_j, Cv v_j) at the model's frequencies, tau for
@@ -471,17 +471,22 @@ def forced_response_test(model: OutputErrorModel, fit: FrequencyFit, n_fixed: in
     their d/dw) is fitted, than with the whole basis free. The frequencies and kappa fix none of
     this when the window has no redundancy (one sinusoid: two frequencies, two unknowns), so it
     is the check that a linear model with this payload explains the data (the nonlinear plant
-    fails it). ~chi-square(dof) when the model is right. Computed on the pass's normal
-    equations (``fit.normal``)."""
-    gram, h, sc, yy, nb, K = fit.normal
-    m = h.shape[0]
+    fails it). ~chi-square(dof) when the model is right.
+
+    With e = y - (the model's forced part), the excess is |P_all e|^2 - |P_free e|^2: quadratic
+    forms of the small residual e (not differences of |y|^2-sized numbers, which the sinusoid's
+    nearly collinear columns would turn into rounding noise), on the pass's Gram matrix."""
+    model = basis.model
+    gram, _, sc, yy, nb, K = fit.normal
+    m = y.shape[0]
     modes = sorted(fit.basis_omegas)
     f = len(modes)
-    n0 = n_fixed
+    n0 = basis.n_fixed
+    z, _ = basis.columns([fit.basis_omegas[j] for j in modes])
     omega, v, g = model.modes(theta)
     pd = model.cd @ v - (model.ca @ v) * (omega**2)[None, :]
     pv = model.cv @ v - (model.ca @ v) * (2.0 * model.zeta * omega)[None, :]
-    coef = np.zeros((m, gram.shape[0]))     # the model's forced part, physical column units
+    coef = np.zeros((m, z.shape[1]))     # the model's forced part, physical column units
     coef[:, 2], coef[:, 3] = pd[:, 0] * g[0], pv[:, 0] * g[0]
     if n0 > 4:
         coef[:, 4] = (model.ca @ v) @ g
@@ -490,19 +495,16 @@ def forced_response_test(model: OutputErrorModel, fit: FrequencyFit, n_fixed: in
         delta = omega[j] - fit.basis_omegas[j]
         coef[:, b0 + 2], coef[:, b0 + 3] = pd[:, j] * g[j], pv[:, j] * g[j]
         coef[:, d0 + 2], coef[:, d0 + 3] = delta * pd[:, j] * g[j], delta * pv[:, j] * g[j]
-    coef = coef * sc                        # in the units of the normalised columns
     free = [0, 1] + [n0 + 4 * k + c for k in range(f) for c in (0, 1)] \
         + [nb + 4 * k + c for k in range(f) for c in (0, 1)]
-    # e = y - Z c: |e|^2 and Z_free^T e from the normal equations (cancellation ~1e-16 |y|^2,
-    # far below the test's floor FORCED_TEST_FLOOR^2 |y|^2 / K)
-    ee = yy - 2.0 * np.einsum("ij,ij->i", coef, h) + np.einsum("ij,jk,ik->i", coef, gram, coef)
-    q = h[:, free] - coef @ gram[:, free]
-    gfi, r_free = _pinv_sym(gram[np.ix_(free, free)])
-    left = ee - np.einsum("ij,jk,ik->i", q, gfi, q)
+    e = y - coef @ z.T
+    q = (e @ z) / sc                     # products with the normalised columns
     gi, r_all = _pinv_sym(gram)
-    full = yy - np.einsum("ij,jk,ik->i", h, gi, h)
+    gfi, r_free = _pinv_sym(gram[np.ix_(free, free)])
+    qf = q[:, free]
+    excess = np.einsum("ij,jk,ik->i", q, gi, q) - np.einsum("ij,jk,ik->i", qf, gfi, qf)
     s2 = np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * yy / K)
-    return float(np.sum((left - full) / s2)), max(m * (r_all - r_free) - 2, 1)
+    return float(np.sum(excess / s2)), max(m * (r_all - r_free) - 2, 1)
 
 
 @dataclass(frozen=True)
@@ -633,7 +635,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
                     run = again
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
                 pass
-    forced = forced_response_test(model, run.fit, basis.n_fixed, run.theta)
+    forced = forced_response_test(basis, y, run.fit, run.theta)
     return FrequencyStageResult(run.theta, run.covariance, run.chi2,
                                 max(run.equations.count - 2, 0), run.fit, run.equations, started,
                                 passes, run.omega_model, *forced)
