@@ -530,9 +530,10 @@ class _Alternatives:
 
     @staticmethod
     def _scaled(window):
-        ysc = np.sqrt(np.mean(window.y**2, axis=1))
-        usc = float(np.sqrt(np.mean(window.tau**2)))
-        return window.tau[None, :] / usc, window.y / ysc[:, None], ysc
+        from payload_id.identification.pipeline import unit_rms
+
+        u, ys, _, ysc = unit_rms(window.tau, window.y)
+        return u, ys, ysc
 
     def _finish(self, a, c, ysc):
         return self._payload(a, np.asarray(c) * ysc[:, None])
@@ -742,7 +743,7 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
     w = _windows(_record(full, "paper", 1.8), 1.8, 0.0, [0])[0]
     cfg = _config(full, "paper")
     # the chain's own scaled data and Markov parameters (pipeline.realize, as identify runs it);
-    # SRIM gets the same unit-RMS data (_Alternatives._scaled is this scaling)
+    # SRIM gets the same unit-RMS data (pipeline.unit_rms, as _Alternatives._scaled)
     front = realize(w, cfg, Estimate())
     if front is None:
         raise RuntimeError("the paper chain cannot realize the noise-free benchmark window")

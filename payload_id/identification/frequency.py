@@ -82,11 +82,13 @@ def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
     to outputs ``y`` (m, K), both scaled to unit RMS first: with Y, U the block Hankel matrices
     of ``rows`` block rows, R_hh = Y Y^T - Y U^T (U U^T)^+ U Y^T; its ``order`` dominant
     eigenvectors O span the extended observability matrix; A = O_up^+ O_down."""
+    from payload_id.identification.pipeline import unit_rms
+
     m, K = y.shape
     if rows * m <= order:
         raise FrequencyMethodError(f"{rows} block rows of {m} outputs cannot hold {order} states")
-    ys = y / np.sqrt(np.maximum(np.mean(y**2, axis=1), 1e-300))[:, None]
-    us = u / math.sqrt(max(float(np.mean(u**2)), 1e-300))
+    us, ys, _, _ = unit_rms(u, y)
+    us = us[0]
     n = K - rows + 1
     z = np.empty((rows * (m + 1), n))
     for i in range(rows):

@@ -270,6 +270,15 @@ def choose_order(markov: np.ndarray, config: IdentifierConfig, est: Estimate,
     return best
 
 
+def unit_rms(tau: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """(u (1, K), ys (m, K), u_scale, y_scale (m,)): the torque and every channel divided by
+    its RMS over the window (strain ~1e-5 beside theta ~1e-1), as every realization here sees
+    the data. The RMS must be > 0 (``check_window`` rejects dead channels and zero torque)."""
+    y_scale = np.sqrt(np.mean(y**2, axis=1))
+    u_scale = float(np.sqrt(np.mean(tau**2)))
+    return tau[None, :] / u_scale, y / y_scale[:, None], u_scale, y_scale
+
+
 @dataclass(frozen=True)
 class PaperRealization:
     """OKID (Eq. 20-29) and ERA (Eq. 30-36) of the paper chain on a window: the scaled data
@@ -291,10 +300,7 @@ def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRea
     config's observer order, ERA with alpha x beta blocks and ``config.order``, or when that is
     None the order from :func:`choose_order` (on ERA's own Hankel SVD). Flags ``est`` (ERROR)
     and returns None when OKID or ERA fails."""
-    y_scale = np.sqrt(np.mean(window.y**2, axis=1))
-    u_scale = float(np.sqrt(np.mean(window.tau**2)))
-    u = window.tau[None, :] / u_scale
-    ys = window.y / y_scale[:, None]
+    u, ys, u_scale, y_scale = unit_rms(window.tau, window.y)
     n_markov = config.era_alpha + config.era_beta + 2
     try:
         ok = okid(u, ys, config.observer_order_used, n_markov,
