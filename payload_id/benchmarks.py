@@ -802,9 +802,10 @@ def _noisy_srim_text(sv: dict[str, Any] | None) -> str:
         return ""
     reached = [r for r in rows if r.get("srim_as_accurate")]
     if not reached:
-        return ("Under noise the question does not arise: in none of the noisy conditions does "
-                "any SRIM (A,C) configuration reach the accuracy of the fastest payload_id "
-                "method that is at least as accurate as SRIM (tables above).")
+        return ("Under noise no SRIM (A,C) configuration reaches the accuracy of the fastest "
+                "payload_id method that is at least as accurate as SRIM, in any noisy condition "
+                "(tables above), so there the target is the time ratio to the fastest SRIM "
+                "configuration alone (the target row).")
     return ("Under noise an SRIM (A,C) configuration is as accurate as the fastest payload_id "
             "method at least as accurate as SRIM in " + ", ".join(
                 f"{r['excitation']}, noise {r['noise']:g}" for r in reached) + " (tables above).")
