@@ -511,8 +511,9 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
 
 @dataclass(frozen=True)
 class FrequencyStageResult:
-    """The payload, its covariance, the equations' chi-square and dof, the last pass's fit, the
-    modes the subspace start found, the passes run and the model's frequencies at the payload."""
+    """The payload, its covariance, the equations' chi-square and dof, the last pass's fit and
+    equations, the modes the subspace start found, the passes run (all starts), the model's
+    frequencies at the payload and the forced-response test (:func:`forced_response_test`)."""
 
     theta: np.ndarray
     covariance: np.ndarray
@@ -643,22 +644,18 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
                                 passes, run.omega_model, *forced)
 
 
-def identify_frequency(window, config, checked_dt: float | None = None) -> Estimate:
+def identify_frequency(window, config) -> Estimate:
     """``identify(window, config)`` for ``method="frequency"``: see the module docstring."""
     import time
 
-    from payload_id.identification.pipeline import check_window, record_span
+    from payload_id.identification.pipeline import check_window
     from payload_id.identification.robust import model_modes
 
     t0 = time.perf_counter()
     est = Estimate(method="frequency")
-    if checked_dt is None:
-        dt = check_window(window, config, est, observer=False)
-        if dt is None:
-            return est
-    else:
-        dt = checked_dt
-        record_span(window, est)
+    dt = check_window(window, config, est, observer=False)
+    if dt is None:
+        return est
     model = output_error_model(config.plant, config.sensors, dt)
     try:
         res = frequency_stage(model, window.tau, window.y, config.rigid_frequency,
