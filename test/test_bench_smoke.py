@@ -138,7 +138,8 @@ def test_srim_noise_sentence_follows_the_comparison_rows() -> None:
     SRIM configuration is as accurate only when that holds in every noisy condition."""
     none = {"rows": [{"excitation": "paper", "noise": 0.0, "srim_as_accurate": "h=10"},
                      {"excitation": "paper", "noise": 0.05, "srim_as_accurate": None}]}
-    assert "in none of the noisy conditions" in benchmarks._noisy_srim_text(none)
+    assert "reaches the accuracy" in benchmarks._noisy_srim_text(none) \
+        and "in any noisy condition" in benchmarks._noisy_srim_text(none)
     some = {"rows": none["rows"] + [{"excitation": "prbs", "noise": 0.001,
                                      "srim_as_accurate": "mdof SRIM h=20 (A,C)"}]}
     text = benchmarks._noisy_srim_text(some)
