@@ -371,7 +371,9 @@ def test_reproduce_writes_every_table_and_figure(tmp_path, capsys):
     amv = [line for line in t4.splitlines() if line.startswith("| **AMV**")]
     assert len(amv) == 2
     cells = [c.strip() for c in amv[0].strip("|").split("|")][2:]
-    assert len(cells) == 6
+    from payload_id.evaluation.montecarlo import ALL_METHODS
+
+    assert len(cells) == len(ALL_METHODS)  # paper, modal, ml, frequency, 3 baselines
     # the paper chain may give no estimate at 5 % ("-"); every other method an AMV near 100 kg
     assert cells[0] == "-" or math.isfinite(float(cells[0]))
     assert all(abs(float(c) - 100) < 5 for c in cells[1:])

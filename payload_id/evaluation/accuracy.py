@@ -123,7 +123,8 @@ def scenarios(noise: float = 0.05) -> dict[str, Scenario]:
 
 
 def run_method(method: str, window: Window, config: IdentifierConfig) -> Estimate:
-    """One identification with ``method`` in paper / modal / ml / ml_rest."""
+    """One identification with ``method`` in paper / modal / modal_all / ml / ml_rest /
+    frequency."""
     from payload_id.identification.pipeline import identify
     from payload_id.identification.refine import identify_ml
     from payload_id.identification.robust import identify_modal
@@ -142,7 +143,10 @@ def run_method(method: str, window: Window, config: IdentifierConfig) -> Estimat
         opts = dict(config.options)
         opts["initial_state"] = "rest"
         return identify_ml(window, config.replace(options=opts))
-    raise ValueError(f"unknown method {method!r}: paper, modal, modal_all, ml or ml_rest")
+    if method == "frequency":
+        return identify(window, config.replace(method="frequency"))
+    raise ValueError(f"unknown method {method!r}: paper, modal, modal_all, ml, ml_rest or "
+                     "frequency")
 
 
 @dataclass

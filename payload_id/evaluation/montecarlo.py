@@ -26,8 +26,8 @@
 * Metrics per (case, method): AMV, MAD, SD (1/N), RSD, bias, SD / CRLB
   (:mod:`payload_id.evaluation.metrics`). The CRLB of each case comes from
   :meth:`payload_id.evaluation.accuracy.Scenario.bound`: the x0-nuisance bound for every
-  method that estimates or removes the window's initial state (paper, modal, ml, and the
-  baselines with their default ``initial_state="estimate"``); the known-x0 (at rest) bound for a
+  method that estimates or removes the window's initial state (paper, modal, ml, frequency, and
+  the baselines with their default ``initial_state="estimate"``); the known-x0 (at rest) bound for a
   baseline run with ``initial_state="rest"`` (its causal filter then assumes the window starts
   at rest) -- :func:`bound_kind`, recorded per case in ``bounds``.
 * JSON: :meth:`MonteCarloResult.save` / :func:`load_results`.
@@ -49,7 +49,7 @@ import numpy as np
 from payload_id.evaluation.metrics import metrics_to_dict, paper_metrics
 
 SCHEMA = "payload_id.montecarlo/1"
-ALL_METHODS = ("paper", "modal", "ml", "rls", "apsa", "batch_ls")
+ALL_METHODS = ("paper", "modal", "ml", "frequency", "rls", "apsa", "batch_ls")
 BASELINES = ("rls", "apsa", "batch_ls")
 SENSOR_SETS = {"full": "paper_full", "strain": "paper_strain"}
 #: the CRLB each method's SD is compared with (see the module docstring; a baseline run with
@@ -57,7 +57,8 @@ SENSOR_SETS = {"full": "paper_full", "strain": "paper_strain"}
 BOUND_FOR_METHOD = {"paper": "nuisance", "modal": "nuisance", "ml": "nuisance",
                     "rls": "nuisance", "apsa": "nuisance", "batch_ls": "nuisance"}
 METHOD_LABELS = {"paper": "paper chain (proposed)", "modal": "modal stage", "ml": "ML (refined)",
-                 "rls": "RLS", "apsa": "APSA", "batch_ls": "batch LS"}
+                 "frequency": "frequency (fast)", "rls": "RLS", "apsa": "APSA",
+                 "batch_ls": "batch LS"}
 
 
 @dataclass(frozen=True)
