@@ -1358,17 +1358,12 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
             parts.append(f"{cond}: {a}; {b}")
         sp = alt.get("split")
         if sp and "error" not in sp:
-            back = sp["time"]["back_end"]["median_ms"]
-            if sp["left_ms"] > 0:
-                text = (f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
-                        f"ms for the whole paper chain, {_f(back)} ms of it for the back "
-                        "end every method shares")
-            else:
-                text = (f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} "
-                        f"ms for the whole paper chain, less than the {_f(back)} ms of the "
-                        "back end every method shares")
-            parts.append(text + f"; the back end with the OKID least squares and the ERA "
-                         f"Hankel SVD as implemented take {_f(sp['floor_ms'])} ms")
+            back = _f(sp["time"]["back_end"]["median_ms"])
+            share = f"{back} ms of it for" if sp["left_ms"] > 0 else f"less than the {back} ms of"
+            parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} ms for "
+                         f"the whole paper chain, {share} the back end every method shares; the "
+                         f"back end with the OKID least squares and the ERA Hankel SVD as "
+                         f"implemented take {_f(sp['floor_ms'])} ms")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "

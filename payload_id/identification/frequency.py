@@ -46,14 +46,17 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from payload_id.identification.estimate import ERROR, WARN, Estimate, inverse_information
 from payload_id.identification.refine import OutputErrorModel
-from payload_id.identification.robust import (_omega_band, _zoh_mode, option, output_error_model,
-                                              zoh_mode_sensitivity)
+from payload_id.identification.pipeline import check_window, unit_rms
+from payload_id.identification.robust import (_coarse_frequency, _omega_band, _zoh_mode,
+                                              free_vibration, model_modes, option,
+                                              output_error_model, zoh_mode_sensitivity)
 
 #: why a window may not resolve the modes the method needs (appended to its failures)
 WEAK = "excitation too weak for the window, or too much noise"
@@ -82,8 +85,6 @@ def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
     to outputs ``y`` (m, K), both scaled to unit RMS first: with Y, U the block Hankel matrices
     of ``rows`` block rows, R_hh = Y Y^T - Y U^T (U U^T)^+ U Y^T; its ``order`` dominant
     eigenvectors O span the extended observability matrix; A = O_up^+ O_down."""
-    from payload_id.identification.pipeline import unit_rms
-
     m, K = y.shape
     if rows * m <= order:
         raise FrequencyMethodError(f"{rows} block rows of {m} outputs cannot hold {order} states")
@@ -174,25 +175,18 @@ class WindowBasis:
     def columns(self, omegas: list[float]) -> tuple[np.ndarray, int]:
         """(columns (K, n_fixed + 8 F): fixed, then (cos, sin, F, G) per mode, then their
         d/dw in the same order; the index of the first derivative column)."""
-        zeta, t = self.model.zeta, self.t
+        zeta = self.model.zeta
         n0, f = self.n_fixed, len(omegas)
         z = self.buffer[:, :n0 + 8 * f]
         if tuple(omegas) == self.current:
             return z, n0 + 4 * f
         self.current = tuple(omegas)
-        rz = math.sqrt(1.0 - zeta * zeta)
         for k, w in enumerate(omegas):
-            x = (w * rz) * t
-            c, sn = np.cos(x), np.sin(x)
-            if zeta > 0:
-                e = np.exp(-zeta * w * t)
-                c, sn = e * c, e * sn
+            c, sn, dc, ds = free_vibration(w, zeta, self.t)
             fk, gk, dfk, dgk = zoh_mode_sensitivity(w, zeta, self.model.dt, self.u)
             b0, d0 = n0 + 4 * k, n0 + 4 * f + 4 * k
             z[:, b0], z[:, b0 + 1], z[:, b0 + 2], z[:, b0 + 3] = c, sn, fk, gk
-            z[:, d0] = t * (-zeta * c - rz * sn)
-            z[:, d0 + 1] = t * (-zeta * sn + rz * c)
-            z[:, d0 + 2], z[:, d0 + 3] = dfk, dgk
+            z[:, d0], z[:, d0 + 1], z[:, d0 + 2], z[:, d0 + 3] = dc, ds, dfk, dgk
         return z, n0 + 4 * f
 
 
@@ -604,8 +598,6 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         # the small realization took something else for the first flexible mode (weakly
         # observed, e.g. through strain gauges only): start it at the peak of the residual
         # periodogram instead, as the modal stage does
-        from payload_id.identification.robust import _coarse_frequency
-
         rms = np.sqrt(np.mean(y**2, axis=1))
         w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], True, {})
         run = _passes(model, basis, y, {**started, 1: w1})
@@ -646,11 +638,6 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
 
 def identify_frequency(window, config) -> Estimate:
     """``identify(window, config)`` for ``method="frequency"``: see the module docstring."""
-    import time
-
-    from payload_id.identification.pipeline import check_window
-    from payload_id.identification.robust import model_modes
-
     t0 = time.perf_counter()
     est = Estimate(method="frequency")
     dt = check_window(window, config, est, observer=False)

@@ -118,6 +118,19 @@ def zoh_mode_sensitivity(omega: float, zeta: float, dt: float, u: np.ndarray
     return f, g, df, dg
 
 
+def free_vibration(omega: float, zeta: float, t: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(c, s, dc/dw, ds/dw): the free vibration e^{-zeta w t} (cos, sin)(w_d t) of a mode of
+    undamped frequency ``omega`` [rad/s], w_d = w sqrt(1 - zeta^2), and its derivatives."""
+    rz = math.sqrt(1.0 - zeta * zeta)
+    x = (omega * rz) * t
+    c, sn = np.cos(x), np.sin(x)
+    if zeta > 0:  # undamped: the envelope is 1 exactly
+        e = np.exp(-zeta * omega * t)
+        c, sn = e * c, e * sn
+    return c, sn, t * (-zeta * c - rz * sn), t * (-zeta * sn + rz * c)
+
+
 @dataclass
 class ModalBasis:
     """Sampled basis functions (K, nb), column-normalised, and their layout.
@@ -163,13 +176,7 @@ def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
         if cache is not None and key in cache:
             cols += cache[key]
             continue
-        s, wd = zeta * w, w * math.sqrt(1.0 - zeta * zeta)
-        x = wd * t
-        if s > 0:
-            e = np.exp(-s * t)
-            pair = [e * np.cos(x), e * np.sin(x)]
-        else:  # undamped: e = 1 exactly
-            pair = [np.cos(x), np.sin(x)]
+        pair = list(free_vibration(w, zeta, t)[:2])
         if cache is not None:
             cache[key] = pair
         cols += pair
@@ -195,12 +202,7 @@ def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
         if cache is not None and key in cache:
             cols += cache[key]
             continue
-        rz = math.sqrt(1.0 - zeta * zeta)
-        s, wd = zeta * w, w * rz
-        e = np.exp(-s * t) if s > 0 else 1.0
-        c, sn = np.cos(wd * t), np.sin(wd * t)
-        dc = e * t * (-zeta * c - rz * sn)
-        ds = e * t * (-zeta * sn + rz * c)
+        _, _, dc, ds = free_vibration(w, zeta, t)
         _, _, df, dg = zoh_mode_sensitivity(w, zeta, dt, u)
         quad = [dc, ds, df, dg]
         if cache is not None:
@@ -723,23 +725,19 @@ def _mode_energy(basis: ModalBasis, L, f, amps, N) -> np.ndarray:
 
 
 def _frequencies_batch(model: OutputErrorModel, thetas: np.ndarray) -> np.ndarray:
-    """Undamped frequencies (n, N) for payloads ``thetas`` (n, 2), batched."""
-    m0 = model.m_link[None] + thetas[:, 0, None, None] * model.a_m[None] \
-        + thetas[:, 1, None, None] * model.a_j[None]
+    """Undamped frequencies (n, N) for payloads ``thetas`` (n, 2): ``model.modes_batch``, with
+    NaN rows where M0 is not numerically positive definite (a huge payload beside a light link)
+    instead of failing the whole batch."""
     try:
-        lo = np.linalg.cholesky(m0)
-    except np.linalg.LinAlgError:  # a huge payload beside a light link: rounding breaks PD
+        return model.modes_batch(thetas)[0]
+    except np.linalg.LinAlgError:
         out = np.full((thetas.shape[0], model.n_dof), np.nan)
         for k in range(thetas.shape[0]):
             try:
-                out[k] = _frequencies_batch(model, thetas[k:k + 1])[0]
+                out[k] = model.modes_batch(thetas[k:k + 1])[0][0]
             except np.linalg.LinAlgError:
                 pass
         return out
-    li = np.linalg.inv(lo)
-    kk = li @ model.stiffness[None] @ np.swapaxes(li, 1, 2)
-    w2 = np.linalg.eigvalsh(0.5 * (kk + np.swapaxes(kk, 1, 2)))
-    return np.sqrt(np.clip(w2, 0.0, None))
 
 
 def _start_on_frequency_curve(model: OutputErrorModel, mode: int, w_hat: float, fun,
