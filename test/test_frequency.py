@@ -3,15 +3,18 @@ against closed forms, its accuracy under noise against its own SDs, and its diag
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from payload_id.identification import IdentifierConfig, Window, identify
-from payload_id.identification.frequency import (PayloadEquations, assign_modes,
-                                                 frequency_stage, subspace_eigenvalues)
+from payload_id.identification import IdentifierConfig, Window, frequency, identify
+from payload_id.identification.frequency import (PayloadEquations, _restart_candidates, _settled,
+                                                 assign_modes, frequency_stage,
+                                                 subspace_eigenvalues)
 from payload_id.identification.robust import output_error_model
 from payload_id.model import PAPER_PLANT, ManipulatorModel, full_state_sensors, strain_gauge_sensors
+from payload_id.model.sensors import SensorChannel, SensorSet
 from payload_id.simulation import PaperBurst, Prbs, add_noise, simulate
 
 FULL = full_state_sensors(2)
@@ -182,12 +185,73 @@ def test_accelerometers_noise_free_pass_the_forced_response_test() -> None:
     """Accelerometers (direct feedthrough: a tau column) with the paper's sinusoid, whose
     forced columns are nearly collinear: exact payload, and the forced-response excess is at
     rounding level (it was 400-700 when computed from differences of |y|^2-sized numbers)."""
-    from payload_id.model.sensors import SensorChannel, SensorSet
-
-    sensors = SensorSet((SensorChannel("theta", "encoder"), SensorChannel("theta_dot", "gyro"),
-                         SensorChannel("acc_1", "acceleration", position=0.5),
-                         SensorChannel("acc_2", "acceleration", position=1.0)))
-    est = identify(_window(sensors, PaperBurst()), _cfg(sensors))
+    est = identify(_window(ACCELEROMETERS, PaperBurst()), _cfg(ACCELEROMETERS))
     assert est.status == "OK", est.reasons
     assert _err(est) < 1e-7
     assert abs(est.quality["forced_response_chi2"]) < 1e-3
+
+
+ACCELEROMETERS = SensorSet((SensorChannel("theta", "encoder"), SensorChannel("theta_dot", "gyro"),
+                            SensorChannel("acc_1", "acceleration", position=0.5),
+                            SensorChannel("acc_2", "acceleration", position=1.0)))
+
+
+def test_settled_rule() -> None:
+    """Settled: a step below half an SD, or quadratic convergence (step contracting 4x and the
+    predicted next step s^3 / s_prev^2 below 0.01 SD) over the same modes."""
+    assert _settled(np.array([0.4, 0.1]), None)
+    assert not _settled(np.array([0.7, 0.2]), None)
+    assert _settled(np.array([0.7, 0.2]), np.array([53.0, 10.0]))   # 0.7^3 / 53^2 = 1.2e-4
+    assert not _settled(np.array([4.5, 0.4]), np.array([4.2, 1.0]))  # not contracting
+    assert not _settled(np.array([3.0, 0.1]), np.array([13.0, 1.0]))  # 27 / 169 > 0.01
+    assert not _settled(np.array([0.7]), np.array([53.0, 10.0]))      # a mode entered
+
+
+def test_frequencies_that_did_not_settle_are_flagged(monkeypatch) -> None:
+    """With one pass allowed, the first step from the subspace start (tens of SDs at 5 % noise)
+    is the last: the estimate says so instead of passing for the optimum."""
+    w = _window(FULL, PaperBurst(), 0.05, 3)
+    est = identify(w, _cfg())
+    assert est.status == "OK", est.reasons
+    assert est.quality["frequency_last_step_sd"] <= 0.5 or est.quality["frequency_passes"] >= 2
+    monkeypatch.setattr(frequency, "MAX_PASSES", 1)
+    one = identify(w, _cfg())
+    assert one.quality["frequency_passes"] == 1
+    assert one.quality["frequency_last_step_sd"] > 1.0
+    assert one.status == "WARN"
+    assert any("did not settle" in r for r in one.reasons), one.reasons
+
+
+def test_restart_candidates_put_a_wrong_frequency_back() -> None:
+    """Three equations (two frequencies and the PRBS's rigid inertia): move either identified
+    frequency 0.3 % off and a root of the other two equations gives that mode its true frequency.
+    Both modes are candidates: a left-out row leaves an exactly determined pair either way."""
+    w = _window(FULL, Prbs(amplitude=20.0, bit_time=0.01, seed=0))
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    res = frequency_stage(model, w.tau, w.y)
+    truth = model.frequencies(TRUTH)
+    for bad in (1, 2):
+        omegas = dict(res.fit.omegas)
+        omegas[bad] *= 1.003
+        cov = np.diag([(1e-3 * omegas[j]) ** 2 for j in sorted(omegas)])  # 0.1 % SDs
+        fit = replace(res.fit, omegas=omegas, covariance=cov)
+        eqs = PayloadEquations.build(model, omegas, fit.sd, fit.kappa)
+        theta, cov_t, chi2 = eqs.solve()
+        run = frequency._Run(fit, eqs, theta, cov_t, chi2, model.frequencies(theta), 2, True)
+        candidates = _restart_candidates(model, run)
+        assert {j for j, _ in candidates} == {1, 2}
+        err = {j: min(abs(w / truth[j] - 1) for k, w in candidates if k == j) for j in (1, 2)}
+        assert err[bad] < 1e-6          # one root of the other two equations is the truth
+        assert err[3 - bad] > 1e-4      # the right frequency is not moved to a wrong one's place
+
+
+def test_a_start_no_payload_explains_is_abandoned_early() -> None:
+    """Accelerometers, the paper's sinusoid, 5 % noise (seed 102): the subspace start puts mode 1
+    at 23.9 rad/s (true 29.43) and the passes wander off (21.4 rad/s after two); the frequencies
+    no positive payload gives end those passes, the periodogram start takes over, and the
+    estimate is right and OK. (Running on to the pass limit gave 27 % off, flagged.)"""
+    est = identify(_window(ACCELEROMETERS, PaperBurst(), 0.05, 102), _cfg(ACCELEROMETERS))
+    assert est.status == "OK", est.reasons
+    assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
+    assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia
+    assert _err(est) < 2e-3

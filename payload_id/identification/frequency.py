@@ -12,13 +12,17 @@ uses only what a window fixes best, each with its standard deviation:
    in [0, inf)) takes the realized frequency nearest its centre.
 2. Frequencies by variable projection. Every channel is fitted by linear least squares on the
    modal stage's exact ZOH basis (:func:`payload_id.identification.robust.modal_basis`'s
-   functions, :class:`WindowBasis` here) at the current frequencies (rigid 1, t; per flexible mode its damped cos / sin and its forced responses F, G
-   to the torque), extended by d/dw of each mode's four columns. One Gauss-Newton step of the
-   variable-projection criterion sum_i |P_perp(w) y_i|^2 / s_i^2 (Kaufman's Jacobian, from the
-   Schur complement of the derivative columns) moves every frequency, and its Fisher
-   information gives the frequencies' covariance. Passes repeat (at most three) until the step
-   is below half an SD (then the Fisher information of the pass is that of the optimum); a
+   functions, :class:`WindowBasis` here) at the current frequencies (rigid 1, t; per flexible
+   mode its damped cos / sin and its forced responses F, G to the torque), extended by d/dw of
+   each mode's four columns. One Gauss-Newton step of the variable-projection criterion
+   sum_i |P_perp(w) y_i|^2 / s_i^2 (Kaufman's Jacobian, from the Schur complement of the
+   derivative columns) moves every frequency, and its Fisher information gives the
+   frequencies' covariance. Passes repeat until the frequencies have settled (:func:`_settled`:
+   the step is below half an SD, or the quadratic convergence seen over the last two passes
+   predicts a next step below 0.01 SD), at most :data:`MAX_PASSES` once every mode is in; a
    mode the realization missed enters at the model's frequency for the first pass's payload.
+   Frequencies that did not settle are flagged (WARN), and frequencies that no positive
+   payload gives (any two of them) end the passes early: the start was on something else.
 3. Rigid inertia. The rigid mode of M0 q'' + K q = e1 tau is q = e1 / M11 times the double
    integral of the torque (K e1 = 0), so the coefficient of the rigid forced columns F_0, G_0 in
    channel i is kappa (Cd[i, 0], Cv[i, 0]) with kappa = 1 / M11(m_e, J_e),
@@ -65,10 +69,10 @@ SUBSPACE_ROWS = 4
 #: a pass's frequency step below this many SDs ends the variable projection
 SETTLED_SD = 0.5
 #: passes from one start (the restart of a mode that disagrees runs its own)
-MAX_PASSES = 3
+MAX_PASSES = 4
 #: relative SD below which a frequency counts as known to rounding (noise-free data)
 SD_FLOOR = 1e-10
-#: an identified frequency this many SDs from the model's at the payload is restarted once
+#: an identified frequency this many SDs from the model's at the payload starts the restarts
 RESTART_GAP_SD = 5.0
 
 
@@ -130,13 +134,12 @@ def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],
 @dataclass(frozen=True)
 class FrequencyFit:
     """One pass: frequencies after the Gauss-Newton step and their covariance (rad/s), each
-    step in SDs, kappa = 1 / M11 and its SD (None when the window does not determine it),
-    noise SD per channel."""
+    step in SDs, noise SD per channel; :attr:`kappa` when the payload needs it."""
 
+    model: OutputErrorModel
     omegas: dict[int, float]
     covariance: np.ndarray
     step_sd: np.ndarray
-    kappa: tuple[float, float] | None
     noise_sd: np.ndarray
     resid2: np.ndarray  # |P_perp y_i|^2 per channel at the pass's (not the stepped) frequencies
     basis_omegas: dict[int, float]  # the pass's frequencies (where its basis was built)
@@ -145,12 +148,15 @@ class FrequencyFit:
     normal: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]
 
     @property
-    def settled(self) -> bool:
-        return bool(np.all(self.step_sd <= SETTLED_SD))
-
-    @property
     def sd(self) -> dict[int, float]:
         return {j: math.sqrt(self.covariance[k, k]) for k, j in enumerate(self.omegas)}
+
+    @functools.cached_property
+    def kappa(self) -> tuple[float, float] | None:
+        """kappa = 1 / M11 and its SD (None when the window does not determine it), from the
+        pass's normal equations (only the pass whose payload is solved needs it)."""
+        gram, h, sc, _, nb, _ = self.normal
+        return _rigid_kappa(self.model, gram[:nb, :nb], h[:, :nb], sc, self.noise_sd**2)
 
 
 class WindowBasis:
@@ -236,8 +242,7 @@ def fit_frequencies(basis: WindowBasis, y: np.ndarray, omegas: dict[int, float])
     with np.errstate(invalid="ignore", divide="ignore"):
         step_sd = np.abs(step) / np.sqrt(np.diag(cov))
     new = {j: float(omegas[j] + step[k]) for k, j in enumerate(modes)}
-    return FrequencyFit(new, cov, step_sd, _rigid_kappa(model, gb, h[:, :nb], sc, s2),
-                        np.sqrt(s2), np.maximum(resid2, 0.0), dict(omegas),
+    return FrequencyFit(model, new, cov, step_sd, np.sqrt(s2), np.maximum(resid2, 0.0), dict(omegas),
                         (gram, h, sc, yy, nb, K))
 
 
@@ -520,6 +525,7 @@ class FrequencyStageResult:
     omega_model: np.ndarray
     forced_chi2: float
     forced_dof: int
+    settled: bool
 
 
 @dataclass(frozen=True)
@@ -533,26 +539,66 @@ class _Run:
     chi2: float
     omega_model: np.ndarray
     passes: int
+    settled: bool
+
+
+def _settled(step_sd: np.ndarray, previous: np.ndarray | None) -> bool:
+    """Whether a pass's stepped frequencies are the optimum's to a small fraction of an SD: its
+    step is below :data:`SETTLED_SD`, or Gauss-Newton is visibly converging quadratically (the
+    step at least 4x smaller than the last pass's, over the same modes) and the next step it
+    predicts, s^3 / s_prev^2 (each step ~ c s_prev^2), is below 0.01 SD."""
+    s = float(np.max(step_sd))
+    if s <= SETTLED_SD:
+        return True
+    if previous is None or previous.shape != step_sd.shape:
+        return False
+    s_prev = float(np.max(previous))
+    return s <= 0.25 * s_prev and s**3 <= 0.01 * s_prev**2
 
 
 def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
             omegas: dict[int, float]) -> _Run:
     """Variable-projection passes from ``omegas`` until settled (at most MAX_PASSES)."""
     nyq = math.pi / model.dt
-    passes = 0
+    passes = entered = 0
+    previous = None
     while True:
         passes += 1
         fit = fit_frequencies(basis, y, omegas)
+        settled = _settled(fit.step_sd, previous)
+        previous = fit.step_sd
+        lost = {j: w for j, w in fit.omegas.items() if not 0.0 < w < 0.98 * nyq}
+        if lost:
+            raise FrequencyMethodError(
+                "the variable projection moved " + ", ".join(
+                    f"mode {j} to {w:.6g} rad/s" for j, w in lost.items())
+                + f" (outside (0, {0.98 * nyq:.6g}) rad/s): its start was not that mode")
+        missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
+        # MAX_PASSES once every mode is in (a mode entering restarts the count)
+        final = not missing and (settled or passes - entered >= MAX_PASSES)
+        if missing and passes >= MAX_PASSES:
+            final = True
+        if not (final or missing):
+            # the payload waits for the last pass; but frequencies no positive payload gives
+            # (any two of them) mean a start on something else: fail now, not after MAX_PASSES
+            rows = PayloadEquations.build(model, fit.omegas, fit.sd, None)
+            if rows.count >= 2 and not rows.pair_solutions():
+                raise FrequencyMethodError(
+                    "no positive payload gives the frequencies " + ", ".join(
+                        f"{w:.6g}" for w in fit.omegas.values()) + " rad/s (a start on "
+                    f"something else than the modes; {WEAK})")
+            omegas = fit.omegas
+            continue
         eqs = PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa)
         theta, cov, chi2 = eqs.solve()
         om_model = model.frequencies(theta)
-        missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
-        if (not missing and fit.settled) or passes >= MAX_PASSES:
-            return _Run(fit, eqs, theta, cov, chi2, om_model, passes)
+        if final:
+            return _Run(fit, eqs, theta, cov, chi2, om_model, passes, settled and not missing)
         omegas = dict(fit.omegas)
         for j in missing:  # a mode the start missed: at the model's frequency for this payload
             if 0 < om_model[j] < 0.98 * nyq:
                 omegas[j] = float(om_model[j])
+        entered = passes
 
 
 @functools.lru_cache(maxsize=16)
@@ -570,15 +616,37 @@ def _gaps(fit: FrequencyFit, om_model: np.ndarray) -> dict[int, float]:
     return {j: abs(om_model[j] - w) / fit.sd[j] for j, w in fit.omegas.items()}
 
 
+def _restart_candidates(model: OutputErrorModel, run: _Run) -> list[tuple[int, float]]:
+    """[(mode j, the model's frequency of mode j at a payload of the other equations)], the
+    farthest (in mode j's SDs) first. With one equation more than unknowns the equations alone
+    cannot tell which frequency is wrong (whichever row is left out, the rest is exactly
+    determined and every standardized deleted residual is the same) and an exactly determined
+    pair has up to two positive roots: every mode and every root is a candidate, and the data
+    fit of each restart decides."""
+    out = []
+    for j in run.equations.modes:
+        rest = run.equations.without(j)
+        try:
+            thetas = rest.pair_solutions() if rest.count == 2 else [rest.solve()[0]]
+        except (FrequencyMethodError, np.linalg.LinAlgError):
+            continue
+        for theta in thetas:
+            w_j = float(model.frequencies(theta)[j])
+            if w_j > 0:
+                out.append((abs(w_j - run.fit.omegas[j]) / run.fit.sd[j], j, w_j))
+    return [(j, w_j) for _, j, w_j in sorted(out, reverse=True)]
+
+
 def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
                     rigid_frequency: float = 2.0, rows: int = SUBSPACE_ROWS) -> FrequencyStageResult:
     """Payload (m_e, J_e) from torque ``u`` (K,) and outputs ``y`` (m, K): see the module.
 
     ``rows``: block rows of the subspace start. When the model at the payload misses an identified
     frequency by more than :data:`RESTART_GAP_SD` SDs, or the payload equations' chi-square is
-    improbable (the start took a spurious mode), the mode the other equations disagree with
-    most is restarted once at the model's frequency for their payload; the restart is kept when
-    it has converged, agrees better with the model and fits the data at least as well."""
+    improbable (the start took a spurious mode), each mode is restarted once at the model's
+    frequency for the payload of the other equations (:func:`_restart_candidates`); the restart
+    with the lowest chi-square is kept among those that have converged, agree better with the
+    model and fit the data at least as well."""
     u = np.asarray(u, float)
     y = np.asarray(y, float)
     key = ("frequency_bands", float(rigid_frequency))
@@ -605,35 +673,26 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     gaps = _gaps(run.fit, run.omega_model)
     if run.equations.count > 2 and (max(gaps.values()) > RESTART_GAP_SD
                                     or run.chi2 > _chi2_limit(run.equations.count - 2)):
-        # the mode whose equation the others disagree with most: restart it once at the model's
-        # frequency for the payload of the other equations
-        best = None
-        for j in run.equations.modes:
-            try:
-                theta_j, _, chi2_j = run.equations.without(j).solve()
-            except (FrequencyMethodError, np.linalg.LinAlgError):
-                continue
-            if best is None or chi2_j < best[0]:
-                best = (chi2_j, j, theta_j)
-        if best is not None:
-            _, j, theta_j = best
-            omegas = dict(run.fit.omegas)
-            omegas[j] = float(model.frequencies(theta_j)[j])
+        # restart each disagreeing mode once at the frequency the other equations give it; a
+        # restart is kept when it has converged, agrees better with the model and fits the data
+        # at least as well (a wrong model must not pull a frequency off the data)
+        w2 = 1.0 / run.fit.noise_sd**2
+        first = run
+        for j, w_j in _restart_candidates(model, first):
+            omegas = dict(first.fit.omegas)
+            omegas[j] = w_j
             try:
                 again = _passes(model, basis, y, omegas)
-                passes += again.passes
-                # kept only when it is converged, agrees better with the model and fits the
-                # data at least as well (a wrong model must not pull a frequency off the data)
-                w2 = 1.0 / run.fit.noise_sd**2
-                if again.fit.settled and again.chi2 < run.chi2 and \
-                        float(again.fit.resid2 @ w2) <= float(run.fit.resid2 @ w2) + 1.0:
-                    run = again
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
-                pass
+                continue
+            passes += again.passes
+            if again.settled and again.chi2 < run.chi2 and \
+                    float(again.fit.resid2 @ w2) <= float(first.fit.resid2 @ w2) + 1.0:
+                run = again
     forced = forced_response_test(basis, y, run.fit, run.theta)
     return FrequencyStageResult(run.theta, run.covariance, run.chi2,
                                 max(run.equations.count - 2, 0), run.fit, run.equations, started,
-                                passes, run.omega_model, *forced)
+                                passes, run.omega_model, *forced, run.settled)
 
 
 def identify_frequency(window, config) -> Estimate:
@@ -656,6 +715,7 @@ def identify_frequency(window, config) -> Estimate:
     est.order = 2 * model.n_dof
     q = est.quality
     q["frequency_passes"] = float(res.passes)
+    q["frequency_last_step_sd"] = float(np.max(res.fit.step_sd))
     q["payload_equations"] = float(res.equations.count)
     q["payload_equations_chi2"] = res.chi2
     if res.fit.kappa is not None:
@@ -685,6 +745,11 @@ def identify_frequency(window, config) -> Estimate:
         est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
                  f"the forced response (chi-square excess {res.forced_chi2:.3g} on "
                  f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
+    if not res.settled:
+        est.flag(WARN, f"the frequencies did not settle: the last of {res.passes} "
+                 f"variable-projection passes still moved them by "
+                 f"{q['frequency_last_step_sd']:.3g} SD, so they and their SDs are not the "
+                 f"optimum's ({WEAK})")
     # the SDs have a rounding floor (SD_FLOOR), so both tests hold on noise-free data too
     if res.chi2 > _chi2_limit(res.dof):
         est.flag(WARN, f"model mismatch: the payload equations disagree (chi-square "
