@@ -409,9 +409,10 @@ class PayloadEquations:
                 break
         return theta, r, jac, cost
 
-    def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """(payload, its covariance, chi-square of the whitened residuals): Gauss-Newton
-        (Levenberg-damped, positive) from the best closed-form pair solution."""
+    def starts(self) -> list[np.ndarray]:
+        """The closed-form pair solutions, the one with the smallest sum of squared whitened
+        residuals first; raises FrequencyMethodError when fewer than two equations or no
+        positive payload satisfies any two of them."""
         if self.count < 2:
             raise FrequencyMethodError(
                 f"{self.count} payload equation(s) (identified frequencies "
@@ -424,7 +425,13 @@ class PayloadEquations:
             raise FrequencyMethodError("no positive payload satisfies any two of the payload "
                                        "equations: the identified frequencies are inconsistent "
                                        f"with the model ({WEAK}, or a wrong model)")
-        theta = starts[int(np.argmin(costs))]
+        best = int(np.argmin(costs))
+        return [starts[best]] + starts[:best] + starts[best + 1:]
+
+    def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(payload, its covariance, chi-square of the whitened residuals): Gauss-Newton
+        (Levenberg-damped, positive) from the best closed-form pair solution."""
+        theta = self.starts()[0]
         # the rows' SDs change slowly with the payload: Gauss-Newton with them fixed (quadratic
         # convergence), then once more with them at the solution
         for _ in range(3):
@@ -579,14 +586,9 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         if missing and passes >= MAX_PASSES:
             final = True
         if not (final or missing):
-            # the payload waits for the last pass; but frequencies no positive payload gives
+            # the payload waits for the last pass; but equations no positive payload satisfies
             # (any two of them) mean a start on something else: fail now, not after MAX_PASSES
-            rows = PayloadEquations.build(model, fit.omegas, fit.sd, None)
-            if rows.count >= 2 and not rows.pair_solutions():
-                raise FrequencyMethodError(
-                    "no positive payload gives the frequencies " + ", ".join(
-                        f"{w:.6g}" for w in fit.omegas.values()) + " rad/s (a start on "
-                    f"something else than the modes; {WEAK})")
+            PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa).starts()
             omegas = fit.omegas
             continue
         eqs = PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa)
@@ -674,8 +676,9 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     if run.equations.count > 2 and (max(gaps.values()) > RESTART_GAP_SD
                                     or run.chi2 > _chi2_limit(run.equations.count - 2)):
         # restart each disagreeing mode once at the frequency the other equations give it; a
-        # restart is kept when it has converged, agrees better with the model and fits the data
-        # at least as well (a wrong model must not pull a frequency off the data)
+        # restart replaces the best run so far when it has converged, agrees better with the
+        # model and fits the data at least as well (a wrong model must not pull a frequency
+        # off the data)
         w2 = 1.0 / run.fit.noise_sd**2
         first = run
         for j, w_j in _restart_candidates(model, first):
@@ -687,7 +690,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
                 continue
             passes += again.passes
             if again.settled and again.chi2 < run.chi2 and \
-                    float(again.fit.resid2 @ w2) <= float(first.fit.resid2 @ w2) + 1.0:
+                    float(again.fit.resid2 @ w2) <= float(run.fit.resid2 @ w2) + 1.0:
                 run = again
     forced = forced_response_test(basis, y, run.fit, run.theta)
     return FrequencyStageResult(run.theta, run.covariance, run.chi2,
