@@ -183,7 +183,7 @@ def test_zoh_mode_sensitivity_is_the_derivative_of_the_mode_response() -> None:
 
 def test_accelerometers_noise_free_pass_the_forced_response_test() -> None:
     """Accelerometers (direct feedthrough: a tau column) with the paper's sinusoid, whose
-    forced columns are nearly collinear: exact payload, and the forced-response excess is at
+    forced columns are nearly collinear: exact payload, and the forced-response chi-square is at
     rounding level (it was 400-700 when computed from differences of |y|^2-sized numbers)."""
     est = identify(_window(ACCELEROMETERS, PaperBurst()), _cfg(ACCELEROMETERS))
     assert est.status == "OK", est.reasons
@@ -255,3 +255,21 @@ def test_a_start_no_payload_explains_is_abandoned_early() -> None:
     assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
     assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia
     assert _err(est) < 2e-3
+
+
+def test_forced_response_test_is_calibrated_where_the_forced_part_fixes_the_payload() -> None:
+    """Strain gauges, the sinusoid, 1 % noise, linear plant: the forced responses fix the payload
+    better than the frequencies do, so the estimate's own error must not count as a mismatch.
+    Over 20 windows the statistic averages its dof (it was 2.0x its dof, and 2 of 20 windows
+    were flagged "nonlinear plant or wrong model?", before the payload was allowed to move
+    within its covariance) and never reaches the 1e-4 limit."""
+    sensors = strain_gauge_sensors()
+    ratios = []
+    for seed in range(100, 120):
+        est = identify(_window(sensors, PaperBurst(), 0.01, seed), _cfg(sensors))
+        if "forced_response_chi2" not in est.quality:
+            continue  # the method failed on this window (ERROR, said so)
+        assert not any("forced response" in r for r in est.reasons), (seed, est.reasons)
+        ratios.append(est.quality["forced_response_chi2"] / est.quality["forced_response_dof"])
+    assert len(ratios) >= 18
+    assert 0.6 < np.mean(ratios) < 1.4

@@ -472,18 +472,25 @@ FORCED_TEST_FLOOR = 1e-5
 
 
 def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
-                         theta: np.ndarray) -> tuple[float, int]:
-    """(chi-square excess, dof): how much worse the data fit when every forced response (rigid
-    and flexible: modal residues g_j (Cd v_j, Cv v_j) at the model's frequencies, tau for
-    accelerometers) is the model's at ``theta`` and only the free vibration (1, t, cos, sin and
-    their d/dw) is fitted, than with the whole basis free. The frequencies and kappa fix none of
-    this when the window has no redundancy (one sinusoid: two frequencies, two unknowns), so it
-    is the check that a linear model with this payload explains the data (the nonlinear plant
-    fails it). ~chi-square(dof) when the model is right.
+                         theta: np.ndarray, covariance: np.ndarray) -> tuple[float, int]:
+    """(chi-square, dof): whether every forced response (rigid and flexible: modal residues
+    g_j (Cd v_j, Cv v_j) at the model's frequencies, tau for accelerometers) is the model's at
+    a payload consistent with the estimate ``theta`` (covariance ``covariance``), with only
+    the free vibration (1, t, cos, sin and their d/dw) fitted. The frequencies and kappa fix
+    none of this when the window has no redundancy (one sinusoid: two frequencies, two
+    unknowns), so it is the check that a linear model with this payload explains the data (the
+    nonlinear plant fails it). ~chi-square(dof) when the model is right.
 
-    With e = y - (the model's forced part), the excess is |P_all e|^2 - |P_free e|^2: quadratic
-    forms of the small residual e (not differences of |y|^2-sized numbers, which the sinusoid's
-    nearly collinear columns would turn into rounding noise), on the pass's Gram matrix."""
+    With e = y - (the model's forced part at theta) and R = P_all - P_free (the projector on
+    what the forced columns add to the free ones), the excess |R e|^2 alone is inflated by the
+    estimate's own error wherever the forced responses fix the payload better than the
+    frequencies do (strain gauges: median 13 on 8 dof, 1 in 10 windows over the 1e-4 limit).
+    So the payload may move by d, at the price d^T C^-1 d: with b_k = R (d forced / d theta_k)
+    (central differences), the statistic is min_d |R e - B d|^2 + d^T C^-1 d
+    = |R e|^2 - (B^T R e)^T (B^T B + C^-1)^-1 (B^T R e), chi-square with dim(R) dof (Woodbury:
+    R e ~ N(0, I + B C B^T)). All of it as quadratic forms of the small residual e (not
+    differences of |y|^2-sized numbers, which the sinusoid's nearly collinear columns would turn
+    into rounding noise) on the pass's Gram matrix, channels weighted by their noise SDs."""
     model = basis.model
     gram, _, sc, yy, nb, K = fit.normal
     m = y.shape[0]
@@ -491,28 +498,50 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
     f = len(modes)
     n0 = basis.n_fixed
     z, _ = basis.columns([fit.basis_omegas[j] for j in modes])
-    omega, v, g = model.modes(theta)
-    pd = model.cd @ v - (model.ca @ v) * (omega**2)[None, :]
-    pv = model.cv @ v - (model.ca @ v) * (2.0 * model.zeta * omega)[None, :]
-    coef = np.zeros((m, z.shape[1]))     # the model's forced part, physical column units
-    coef[:, 2], coef[:, 3] = pd[:, 0] * g[0], pv[:, 0] * g[0]
-    if n0 > 4:
-        coef[:, 4] = (model.ca @ v) @ g
-    for k, j in enumerate(modes):
-        b0, d0 = n0 + 4 * k, nb + 4 * k
-        delta = omega[j] - fit.basis_omegas[j]
-        coef[:, b0 + 2], coef[:, b0 + 3] = pd[:, j] * g[j], pv[:, j] * g[j]
-        coef[:, d0 + 2], coef[:, d0 + 3] = delta * pd[:, j] * g[j], delta * pv[:, j] * g[j]
+
+    def forced(th) -> np.ndarray:
+        """The model's forced part at payload th as coefficients of the columns (physical
+        units), the flexible modes' frequency offsets taken by their d/dw columns."""
+        omega, v, g = model.modes(th)
+        pd = model.cd @ v - (model.ca @ v) * (omega**2)[None, :]
+        pv = model.cv @ v - (model.ca @ v) * (2.0 * model.zeta * omega)[None, :]
+        coef = np.zeros((m, z.shape[1]))
+        coef[:, 2], coef[:, 3] = pd[:, 0] * g[0], pv[:, 0] * g[0]
+        if n0 > 4:
+            coef[:, 4] = (model.ca @ v) @ g
+        for k, j in enumerate(modes):
+            b0, d0 = n0 + 4 * k, nb + 4 * k
+            delta = omega[j] - fit.basis_omegas[j]
+            coef[:, b0 + 2], coef[:, b0 + 3] = pd[:, j] * g[j], pv[:, j] * g[j]
+            coef[:, d0 + 2], coef[:, d0 + 3] = delta * pd[:, j] * g[j], delta * pv[:, j] * g[j]
+        return coef
+
+    theta = np.asarray(theta, float)
     free = [0, 1] + [n0 + 4 * k + c for k in range(f) for c in (0, 1)] \
         + [nb + 4 * k + c for k in range(f) for c in (0, 1)]
-    e = y - coef @ z.T
-    q = (e @ z) / sc                     # products with the normalised columns
+    e = y - forced(theta) @ z.T
+    # products with the normalised columns: of the residual, and of d(forced)/d theta_k (in
+    # the span of the columns, so its products are its coefficients times the Gram matrix)
+    q = [(e @ z) / sc]
+    for k in range(2):
+        h = 1e-6 * max(abs(theta[k]), 1.0)
+        step = np.zeros(2)
+        step[k] = h
+        q.append(((forced(theta + step) - forced(theta - step)) / (2 * h) * sc) @ gram)
     gi, r_all = _pinv_sym(gram)
     gfi, r_free = _pinv_sym(gram[np.ix_(free, free)])
-    qf = q[:, free]
-    excess = np.einsum("ij,jk,ik->i", q, gi, q) - np.einsum("ij,jk,ik->i", qf, gfi, qf)
     s2 = np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * yy / K)
-    return float(np.sum(excess / s2)), max(m * (r_all - r_free) - 2, 1)
+    # <R u_i, R v_i> / s_i^2 summed over the channels, for u, v in (e, b_1, b_2)
+    inner = np.array([[float(np.sum((np.einsum("ij,jk,ik->i", qa, gi, qb)
+                                     - np.einsum("ij,jk,ik->i", qa[:, free], gfi, qb[:, free]))
+                                    / s2)) for qb in q] for qa in q])
+    chi2 = inner[0, 0]
+    try:
+        shrink = np.linalg.solve(inner[1:, 1:] + np.linalg.inv(covariance), inner[1:, 0])
+        chi2 -= float(inner[1:, 0] @ shrink)
+    except np.linalg.LinAlgError:
+        pass  # a singular payload covariance: the payload cannot move (|R e|^2 as it is)
+    return chi2, max(m * (r_all - r_free), 1)
 
 
 @dataclass(frozen=True)
@@ -692,7 +721,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             if again.settled and again.chi2 < run.chi2 and \
                     float(again.fit.resid2 @ w2) <= float(run.fit.resid2 @ w2) + 1.0:
                 run = again
-    forced = forced_response_test(basis, y, run.fit, run.theta)
+    forced = forced_response_test(basis, y, run.fit, run.theta, run.covariance)
     return FrequencyStageResult(run.theta, run.covariance, run.chi2,
                                 max(run.equations.count - 2, 0), run.fit, run.equations, started,
                                 passes, run.omega_model, *forced, run.settled)
@@ -746,7 +775,7 @@ def identify_frequency(window, config) -> Estimate:
     q["forced_response_chi2"], q["forced_response_dof"] = res.forced_chi2, float(res.forced_dof)
     if res.forced_chi2 > _chi2_limit(res.forced_dof):
         est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
-                 f"the forced response (chi-square excess {res.forced_chi2:.3g} on "
+                 f"the forced response (chi-square {res.forced_chi2:.3g} on "
                  f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
     if not res.settled:
         est.flag(WARN, f"the frequencies did not settle: the last of {res.passes} "
