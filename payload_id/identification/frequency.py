@@ -486,7 +486,7 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
     estimate's own error wherever the forced responses fix the payload better than the
     frequencies do (strain gauges: median 13 on 8 dof, 1 in 10 windows over the 1e-4 limit).
     So the payload may move by d, at the price d^T C^-1 d: with b_k = R (d forced / d theta_k)
-    (central differences), the statistic is min_d |R e - B d|^2 + d^T C^-1 d
+    (forward differences), the statistic is min_d |R e - B d|^2 + d^T C^-1 d
     = |R e|^2 - (B^T R e)^T (B^T B + C^-1)^-1 (B^T R e), chi-square with dim(R) dof (Woodbury:
     R e ~ N(0, I + B C B^T)). All of it as quadratic forms of the small residual e (not
     differences of |y|^2-sized numbers, which the sinusoid's nearly collinear columns would turn
@@ -519,22 +519,25 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
     theta = np.asarray(theta, float)
     free = [0, 1] + [n0 + 4 * k + c for k in range(f) for c in (0, 1)] \
         + [nb + 4 * k + c for k in range(f) for c in (0, 1)]
-    e = y - forced(theta) @ z.T
+    c0 = forced(theta)
+    e = y - c0 @ z.T
     # products with the normalised columns: of the residual, and of d(forced)/d theta_k (in
-    # the span of the columns, so its products are its coefficients times the Gram matrix)
-    q = [(e @ z) / sc]
+    # the span of the columns, so its products are its coefficients times the Gram matrix;
+    # forward differences: the statistic needs B to a few digits only)
+    q = np.empty((3,) + c0.shape)
+    q[0] = (e @ z) / sc
     for k in range(2):
         h = 1e-6 * max(abs(theta[k]), 1.0)
         step = np.zeros(2)
         step[k] = h
-        q.append(((forced(theta + step) - forced(theta - step)) / (2 * h) * sc) @ gram)
+        q[k + 1] = ((forced(theta + step) - c0) / h * sc) @ gram
     gi, r_all = _pinv_sym(gram)
     gfi, r_free = _pinv_sym(gram[np.ix_(free, free)])
-    s2 = np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * yy / K)
+    w = 1.0 / np.maximum(fit.noise_sd**2, FORCED_TEST_FLOOR**2 * yy / K)
     # <R u_i, R v_i> / s_i^2 summed over the channels, for u, v in (e, b_1, b_2)
-    inner = np.array([[float(np.sum((np.einsum("ij,jk,ik->i", qa, gi, qb)
-                                     - np.einsum("ij,jk,ik->i", qa[:, free], gfi, qb[:, free]))
-                                    / s2)) for qb in q] for qa in q])
+    qf = q[:, :, free]
+    inner = np.einsum("aik,bik->ab", (q @ gi) * w[:, None], q) \
+        - np.einsum("aik,bik->ab", (qf @ gfi) * w[:, None], qf)
     chi2 = inner[0, 0]
     try:
         shrink = np.linalg.solve(inner[1:, 1:] + np.linalg.inv(covariance), inner[1:, 0])
