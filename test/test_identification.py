@@ -263,6 +263,19 @@ def test_estimate_stores_only_a_physical_payload():
         assert np.all(np.isnan(est.covariance))  # no covariance of a withheld estimate
 
 
+def test_estimate_records_noise_per_channel_and_relative_to_the_channel_rms():
+    """One place writes the noise quality keys (modal, ML, frequency): SD per channel, and the
+    largest SD / channel RMS; a dead (all-zero) channel is compared with 1, not divided by 0."""
+    from payload_id.identification.estimate import Estimate
+
+    y = np.array([[1.0, -1.0, 1.0, -1.0], [0.5, 0.5, -0.5, -0.5], [0.0, 0.0, 0.0, 0.0]])
+    est = Estimate()
+    rel = est.record_noise(["a", "b", "c"], np.array([0.1, 0.2, 0.05]), y)
+    assert rel == pytest.approx(0.4)  # channel b: 0.2 / 0.5
+    assert est.quality["noise_relative_max"] == rel
+    assert [est.quality[f"noise_sd:{n}"] for n in "abc"] == [0.1, 0.2, 0.05]
+
+
 def test_observer_order_check_applies_to_the_paper_chain_only():
     """The paper's single sinusoid is persistently exciting of order 2 only: with p = 4 the
     paper chain refuses the window (naming the order), and the methods without an observer

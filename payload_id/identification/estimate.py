@@ -13,6 +13,8 @@ OK, WARN, ERROR = "OK", "WARN", "ERROR"
 _LEVEL = {OK: 0, WARN: 1, ERROR: 2}
 #: relative SD at which an estimate carries no information about the payload (ERROR)
 UNINFORMATIVE_RELATIVE_SD = 1.0
+#: why a window may not determine the payload (appended to the reasons that follow from it)
+WEAK = "excitation too weak for the window, or too much noise"
 
 
 def inverse_information(information: np.ndarray) -> np.ndarray:
@@ -93,7 +95,7 @@ class Estimate:
         self.quality["relative_sd"] = relative_sd
         if relative_sd <= max_relative_sd:
             return
-        why = "excitation too weak for the window, or too much noise"
+        why = WEAK
         if not relative_sd < UNINFORMATIVE_RELATIVE_SD:
             self.flag(ERROR, f"uninformative: relative SD {100 * relative_sd:.3g} % >= "
                       f"{100 * UNINFORMATIVE_RELATIVE_SD:.3g} % ({why}); estimate withheld "
@@ -102,6 +104,16 @@ class Estimate:
             return
         self.flag(WARN, f"uncertain: relative SD {100 * relative_sd:.3g} % > "
                   f"{100 * max_relative_sd:.3g} % ({why})")
+
+    def record_noise(self, names, noise_sd: np.ndarray, y: np.ndarray) -> float:
+        """Store each channel's noise SD (``noise_sd:<name>``, channel units) and the largest
+        relative to its channel's RMS in ``y`` (``noise_relative_max``, returned)."""
+        for name, s in zip(names, noise_sd):
+            self.quality[f"noise_sd:{name}"] = float(s)
+        rms = np.sqrt(np.mean(np.asarray(y) ** 2, axis=1))
+        rel = float(np.max(np.asarray(noise_sd) / np.where(rms > 0, rms, 1.0)))
+        self.quality["noise_relative_max"] = rel
+        return rel
 
     @property
     def flexible_modes(self) -> list[ModalEstimate]:

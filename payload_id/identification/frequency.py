@@ -55,15 +55,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from payload_id.identification.estimate import ERROR, WARN, Estimate, inverse_information
+from payload_id.identification.estimate import ERROR, WARN, WEAK, Estimate, inverse_information
 from payload_id.identification.refine import OutputErrorModel
 from payload_id.identification.pipeline import check_window, unit_rms
 from payload_id.identification.robust import (_coarse_frequency, _omega_band, _zoh_mode,
                                               free_vibration, model_modes, option,
                                               output_error_model, zoh_mode_sensitivity)
 
-#: why a window may not resolve the modes the method needs (appended to its failures)
-WEAK = "excitation too weak for the window, or too much noise"
 #: block rows of the start's subspace realization (4 x 6 channels: a 24 x 24 eigenproblem)
 SUBSPACE_ROWS = 4
 #: a pass's frequency step below this many SDs ends the variable projection
@@ -758,8 +756,7 @@ def identify_frequency(window, config) -> Estimate:
     for j, w in res.fit.omegas.items():
         q[f"omega_identified:{j}"] = w
         q[f"omega_identified_sd:{j}"] = res.fit.sd[j]
-    for name, s in zip(config.sensors.names, res.fit.noise_sd):
-        q[f"noise_sd:{name}"] = float(s)
+    est.record_noise(config.sensors.names, res.fit.noise_sd, window.y)
     if not est.set_payload(res.theta[0], res.theta[1], res.covariance):
         return est
     est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
@@ -769,9 +766,6 @@ def identify_frequency(window, config) -> Estimate:
     # each identified frequency must be the model's frequency of the mode it was assigned to
     gaps = _gaps(res.fit, res.omega_model)
     q["frequency_gap_sd"] = float(max(gaps.values()))
-    rms = np.sqrt(np.mean(window.y**2, axis=1))
-    noise_rel = float(np.max(res.fit.noise_sd / np.where(rms > 0, rms, 1.0)))
-    q["noise_relative_max"] = noise_rel
     gmax = float(option(config, "max_frequency_gap_sd", 5.0))
     bad = [f"mode {j}: identified {res.fit.omegas[j]:.6g} rad/s, model {res.omega_model[j]:.6g} "
            f"rad/s ({g:.3g} SD)" for j, g in gaps.items() if g > gmax]

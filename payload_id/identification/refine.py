@@ -491,11 +491,7 @@ def identify_ml(window, config, start=None):
     q["fit_min"] = float(np.min(res.fit))
     q["whiteness_p_min"] = float(np.min(res.whiteness.p_value))
     q["whiteness_q_max"] = float(np.max(res.whiteness.statistic))
-    rms = np.sqrt(np.mean(window.y**2, axis=1))
-    noise_rel = float(np.max(res.noise_sd / np.where(rms > 0, rms, 1.0)))
-    q["noise_relative_max"] = noise_rel
-    for name, s in zip(config.sensors.names, res.noise_sd):
-        q[f"noise_sd:{name}"] = float(s)
+    noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
     for k, v in enumerate(res.x0):
         q[f"x0:{k}"] = float(v)
     est.order = 2 * model.n_dof

@@ -889,11 +889,7 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
     q["frequency_gap_sd"] = res.frequency_gap_sd
     q["modal_misfit_z"] = res.misfit_z
     q["modal_passes"] = float(res.passes)
-    rms = np.sqrt(np.mean(window.y**2, axis=1))
-    noise_rel = float(np.max(res.noise_sd / np.where(rms > 0, rms, 1.0)))
-    q["noise_relative_max"] = noise_rel
-    for name, s in zip(config.sensors.names, res.noise_sd):
-        q[f"noise_sd:{name}"] = float(s)
+    noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
     for note in res.notes:
         est.flag(WARN, note)
     if not est.set_payload(theta[0], theta[1], res.covariance):
