@@ -62,6 +62,20 @@ def test_subspace_start_finds_both_flexible_frequencies() -> None:
         assert found[j] == pytest.approx(truth[j], rel=1e-7)
 
 
+def test_start_prefers_the_realized_mode_with_the_model_damping() -> None:
+    """Two realized modes in the second mode's band: the undamped one (the model's zeta = 0) is
+    the start, not the heavily damped one nearer the band's centre (the PRBS window at 5 %
+    noise whose spurious 1599 rad/s start cost 9 passes)."""
+    def lam(w, d):
+        return complex(-d * w, w * math.sqrt(1 - d * d))
+
+    eig = np.array([lam(29.0, 0.4), lam(990.9, 0.0), lam(1599.1, 0.271)])
+    eig = np.concatenate([eig, eig.conj()])
+    bands = [(2.0, 363.6), (955.3, 1744.0)]
+    assert assign_modes(eig, bands, 2.0, math.pi / 1e-3) == {1: pytest.approx(29.0),
+                                                             2: pytest.approx(990.9)}
+
+
 def test_payload_equations_hold_at_the_true_payload_and_solve_back() -> None:
     """det(K - w^2 M0(m, J)) = 0 at the model's own frequencies, kappa = 1 / M11: the residuals
     vanish at the truth, the closed-form pairs contain it and the solve returns it."""

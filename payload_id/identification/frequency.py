@@ -111,18 +111,21 @@ def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
 
 
 def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],
-                 rigid_frequency: float, nyquist: float) -> dict[int, float]:
+                 rigid_frequency: float, nyquist: float, zeta: float = 0.0) -> dict[int, float]:
     """{mode j: undamped-frequency estimate}: per band of flexible mode j (1-based), the
-    oscillating realized eigenvalue in it nearest the band's geometric centre (each used once)."""
+    oscillating realized eigenvalue in it whose damping ratio is nearest the model's ``zeta``
+    (each used once). A small realization's spurious modes are heavily damped: on a PRBS window
+    at 5 % noise it gave 990.9 rad/s (damping 0.000) and 1599.1 rad/s (0.271) in the second
+    mode's band, and the band's geometric centre (1290 rad/s, the rule before) is nearer the
+    spurious one."""
     w = np.abs(eigenvalues)
-    cand = sorted(float(x) for x, lam in zip(w, eigenvalues)
+    cand = sorted((float(x), float(-lam.real / x)) for x, lam in zip(w, eigenvalues)
                   if lam.imag > 1e-9 * max(x, 1.0) and rigid_frequency <= x < 0.98 * nyquist)
     out: dict[int, float] = {}
     for j, (lo, hi) in enumerate(bands, start=1):
-        inside = [x for x in cand if lo <= x <= hi and x not in out.values()]
+        inside = [(abs(d - zeta), x) for x, d in cand if lo <= x <= hi and x not in out.values()]
         if inside:
-            centre = math.sqrt(lo * hi)
-            out[j] = min(inside, key=lambda x: abs(math.log(x / centre)))
+            out[j] = min(inside)[1]
     return out
 
 
@@ -687,7 +690,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         bands = model.derived[key] = [_omega_band(model, j, rigid_frequency)
                                       for j in range(1, model.n_dof)]
     lam = subspace_eigenvalues(u, y, model.dt, 2 * model.n_dof, rows)
-    started = assign_modes(lam, bands, rigid_frequency, math.pi / model.dt)
+    started = assign_modes(lam, bands, rigid_frequency, math.pi / model.dt, model.zeta)
     if not started:
         raise FrequencyMethodError("the subspace start found no oscillating mode in any "
                                    f"flexible mode's possible band ({WEAK})")
