@@ -9,7 +9,7 @@ uses only what a window fixes best, each with its standard deviation:
    outputs and torque, the torque's row space projected out, the 2N-dimensional dominant
    subspace, A from its shift invariance; SRIM in the correlation form of Juang 1997) gives
    every mode's frequency roughly. Each physically possible band of flexible mode j (payloads
-   in [0, inf)) takes the realized frequency nearest its centre.
+   in [0, inf)) takes the realized mode in it whose damping ratio is nearest the model's.
 2. Frequencies by variable projection. Every channel is fitted by linear least squares on the
    modal stage's exact ZOH basis (:func:`payload_id.identification.robust.modal_basis`'s
    functions, :class:`WindowBasis` here) at the current frequencies (rigid 1, t; per flexible
