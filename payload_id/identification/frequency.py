@@ -410,10 +410,10 @@ class PayloadEquations:
                 break
         return theta, r, jac, cost
 
-    def starts(self) -> list[np.ndarray]:
-        """The closed-form pair solutions, the one with the smallest sum of squared whitened
-        residuals first; raises FrequencyMethodError when fewer than two equations or no
-        positive payload satisfies any two of them."""
+    def best_start(self) -> np.ndarray:
+        """The closed-form pair solution with the smallest sum of squared whitened residuals;
+        raises FrequencyMethodError when there are fewer than two equations or no positive
+        payload satisfies any two of them."""
         if self.count < 2:
             raise FrequencyMethodError(
                 f"{self.count} payload equation(s) (identified frequencies "
@@ -426,13 +426,12 @@ class PayloadEquations:
             raise FrequencyMethodError("no positive payload satisfies any two of the payload "
                                        "equations: the identified frequencies are inconsistent "
                                        f"with the model ({WEAK}, or a wrong model)")
-        best = int(np.argmin(costs))
-        return [starts[best]] + starts[:best] + starts[best + 1:]
+        return starts[int(np.argmin(costs))]
 
     def solve(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(payload, its covariance, chi-square of the whitened residuals): Gauss-Newton
         (Levenberg-damped, positive) from the best closed-form pair solution."""
-        theta = self.starts()[0]
+        theta = self.best_start()
         # the rows' SDs change slowly with the payload: Gauss-Newton with them fixed (quadratic
         # convergence), then once more with them at the solution
         for _ in range(3):
@@ -552,7 +551,8 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
 class FrequencyStageResult:
     """The payload, its covariance, the equations' chi-square and dof, the last pass's fit and
     equations, the modes the subspace start found, the passes run (all starts), the model's
-    frequencies at the payload and the forced-response test (:func:`forced_response_test`)."""
+    frequencies at the payload, the forced-response test (:func:`forced_response_test`) and
+    whether the last pass's frequencies settled (:func:`_settled`)."""
 
     theta: np.ndarray
     covariance: np.ndarray
@@ -570,7 +570,8 @@ class FrequencyStageResult:
 
 @dataclass(frozen=True)
 class _Run:
-    """Passes from one start: the last fit, its payload equations and their solution."""
+    """Passes from one start: the last fit, its payload equations and their solution, and
+    whether the last fit settled."""
 
     fit: FrequencyFit
     equations: PayloadEquations
@@ -621,7 +622,7 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         if not (final or missing):
             # the payload waits for the last pass; but equations no positive payload satisfies
             # (any two of them) mean a start on something else: fail now, not after MAX_PASSES
-            PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa).starts()
+            PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa).best_start()
             omegas = fit.omegas
             continue
         eqs = PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa)
