@@ -156,20 +156,32 @@ def time_round_robin(calls: dict[str, Callable[[], Any]], repeats: int, warmup: 
                      ) -> dict[str, dict[str, Any]]:
     """Call every entry of ``calls`` ``warmup`` + ``repeats`` times, round-robin (so load drift on
     a shared machine hits each alike). Returns per name: ``stats`` of the timed calls, ``first_ms``
-    (the first warm-up call), ``results`` (return values of the timed calls), ``seconds``."""
+    (the first warm-up call), ``results`` (return values of the timed calls), ``seconds``.
+
+    The cyclic garbage collector is off during the loop, as in ``timeit`` (one collection
+    before it): a ``gc.collect()`` before every call, as here until 2026-12-14, added
+    0.4-0.9 ms to every call of a few ms (the paper window at 5 % noise: SRIM 1.66 -> 2.57 ms,
+    the paper chain 1.68 -> 2.39 ms, the window checks alone 0.10 -> 0.51 ms), the allocator
+    and caches refilling after the collection, not the method's work."""
     out = {k: {"seconds": [], "results": [], "first_ms": None} for k in calls}
-    for r in range(warmup + repeats):
-        for name, fn in calls.items():
-            gc.collect()
-            t0 = time.perf_counter()
-            res = fn()
-            el = time.perf_counter() - t0
-            if r < warmup:
-                if r == 0:
-                    out[name]["first_ms"] = el * 1e3
-                continue
-            out[name]["seconds"].append(el)
-            out[name]["results"].append(res)
+    enabled = gc.isenabled()
+    gc.collect()
+    gc.disable()
+    try:
+        for r in range(warmup + repeats):
+            for name, fn in calls.items():
+                t0 = time.perf_counter()
+                res = fn()
+                el = time.perf_counter() - t0
+                if r < warmup:
+                    if r == 0:
+                        out[name]["first_ms"] = el * 1e3
+                    continue
+                out[name]["seconds"].append(el)
+                out[name]["results"].append(res)
+    finally:
+        if enabled:
+            gc.enable()
     for v in out.values():
         v["stats"] = _stats(v["seconds"])
     return out
@@ -716,6 +728,13 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
             out["split"] = _time_split(plan, alts, full, min(plan.srim_horizons))
         except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
             out["split"] = {"error": f"{type(exc).__name__}: {exc}"}
+        noise = max(plan.alt_noise)
+        log(f"alternatives: where the fast method's time goes (paper excitation, noise {noise:g})")
+        try:
+            out["frequency_split"] = _frequency_split(plan, alts, full, min(plan.srim_horizons),
+                                                      noise)
+        except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
+            out["frequency_split"] = {"error": f"{type(exc).__name__}: {exc}"}
     return out
 
 
@@ -785,6 +804,95 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
             "hankel_shape": list(h0.shape), "regressor_shape": list(regressor.shape),
             "needed_ms": needed, "left_ms": needed - med["back_end"],
             "floor_ms": floor, "small_hankel": list(SMALL_HANKEL), "chains": chains}
+
+
+def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
+                     noise: float) -> dict[str, Any]:
+    """Where the fast method's time goes on the paper window at ``noise`` (seed 1), round-robin
+    with SRIM + the shared back end on the same window: the whole method, its window checks,
+    the subspace start, one variable-projection pass from the start (with the window's basis set
+    up, as the first pass does), the payload solve and the forced-response test at the method's
+    own result. ``needed_ms`` = SRIM's
+    time / 3; ``passes`` = the passes the method ran on this window."""
+    from payload_id.identification import identify
+    from payload_id.identification.estimate import Estimate
+    from payload_id.identification.frequency import (PayloadEquations, WindowBasis,
+                                                     assign_modes, fit_frequencies,
+                                                     forced_response_test, frequency_stage,
+                                                     subspace_eigenvalues)
+    from payload_id.identification.pipeline import check_window
+    from payload_id.identification.robust import _omega_band, output_error_model
+
+    w = _windows(_record(full, "paper", 1.8), 1.8, noise, [1])[0]
+    cfg = _config(full, "frequency")
+    model = output_error_model(cfg.plant, cfg.sensors, DT)
+    u, y = w.tau, w.y
+    order = 2 * model.n_dof
+    bands = [_omega_band(model, j, cfg.rigid_frequency) for j in range(1, model.n_dof)]
+    started = assign_modes(subspace_eigenvalues(u, y, DT, order), bands, cfg.rigid_frequency,
+                           math.pi / DT, model.zeta)
+    res = frequency_stage(model, u, y, cfg.rigid_frequency)
+    last = WindowBasis(model, u, model.n_dof - 1)
+    last.columns([res.fit.basis_omegas[j] for j in sorted(res.fit.basis_omegas)])
+    options = {"method": "srim", "horizon": horizon, "order": 6, "find": "AC"}
+    calls = {
+        "srim_total": lambda: alts.mdof_system(w, **options),
+        "frequency": lambda: identify(w, cfg),
+        "window_checks": lambda: check_window(w, cfg, Estimate(method="frequency"),
+                                              observer=False),
+        "subspace_start": lambda: subspace_eigenvalues(u, y, DT, order),
+        "one_pass": lambda: fit_frequencies(WindowBasis(model, u, model.n_dof - 1), y, started),
+        "payload_solve": lambda: PayloadEquations.build(model, res.fit.omegas, res.fit.sd,
+                                                        res.fit.kappa).solve(),
+        "forced_response_test": lambda: forced_response_test(last, y, res.fit, res.theta,
+                                                             res.covariance)}
+    reps = max(plan.repeats, 15)
+    mixed = time_round_robin(calls, reps)
+    # each call back to back with itself: warm caches, so the parts add up to the whole
+    alone = {k: time_round_robin({k: fn}, reps)[k] for k, fn in calls.items()}
+    return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": f"paper, noise {noise:g}, seed 1",
+            "round_robin": {k: v["stats"] for k, v in mixed.items()},
+            "back_to_back": {k: v["stats"] for k, v in alone.items()}, "passes": res.passes,
+            "needed_ms": mixed["srim_total"]["stats"]["median_ms"] / TARGET_SRIM_SPEEDUP}
+
+
+def _frequency_split_lines(fs: dict[str, Any] | None) -> list[str]:
+    """The report's paragraph on where the fast method's time goes (:func:`_frequency_split`)."""
+    if not fs:
+        return []
+    if "error" in fs:
+        return [f"The split of the fast method's time failed: {fs['error']}.", ""]
+    rr, bb = fs["round_robin"], fs["back_to_back"]
+    med = {k: v["median_ms"] for k, v in bb.items()}
+    n = fs["passes"]
+    floor = med["window_checks"] + med["subspace_start"] + med["one_pass"]
+    parts = floor + (n - 1) * med["one_pass"] + med["payload_solve"] \
+        + med["forced_response_test"]
+    verdict = "more than" if floor > fs["needed_ms"] else "within"
+    rows = [[f"{fs['srim']} + the shared back end (the reference)"],
+            [f"payload_id frequency, the whole method ({n} variable-projection passes here)"],
+            ["of it: the window checks"], ["of it: the subspace start"],
+            ["of it: one variable-projection pass (columns, projections, Fisher information)"],
+            ["of it: the payload solve (characteristic equations, Gauss-Newton)"],
+            ["of it: the forced-response test"]]
+    for row, key in zip(rows, ["srim_total", "frequency", "window_checks", "subspace_start",
+                               "one_pass", "payload_solve", "forced_response_test"]):
+        row += [_ms(rr[key]), _ms(bb[key])]
+    L = [f"**Where the fast method's time goes** ({fs['window']}; {rr['frequency']['n']} timed "
+         "calls each, all parts round-robin with SRIM as in the tables above, and each part "
+         "back to back with itself):", ""]
+    L += _table(["part", "round-robin", "back to back"], rows)
+    L += ["", f"3x faster than SRIM on this window means the fast method in "
+              f"{_f(fs['needed_ms'])} ms (SRIM's round-robin time / 3). Even back to back, with "
+              f"warm caches, the window checks, the start and a single pass take {_f(floor)} ms: "
+              f"{verdict} that budget before the second pass that settles the frequencies, the "
+              f"payload and the checks. With {n} passes the parts add up to {_f(parts)} ms of "
+              f"the whole method's {_f(med['frequency'])} ms back to back (the rest: the "
+              "consistency check between the passes, the rigid inertia, the model's modes at "
+              "the estimate and the estimate's bookkeeping); round-robin every part is slower "
+              "(caches shared with the other calls), and the comparison with SRIM above uses "
+              "that.", ""]
+    return L
 
 
 def _chain_text(chain: dict[str, Any]) -> str:
@@ -1765,6 +1873,7 @@ def render_markdown(r: dict[str, Any]) -> str:
                      f"{_chain_text(sp['chains']['paper_chain_small_hankel'])} (alpha = {al}, "
                      f"beta = {be}: {_chain_text(sp['chains']['paper_chain'])}).")
             L.append("")
+        L += _frequency_split_lines(alt.get("frequency_split"))
         md = alt.get("mdof_defaults")
         if md:
             L.append(f"mdof with its defaults ({md['params']}) on the noise-free paper window: "

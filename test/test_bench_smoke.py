@@ -90,6 +90,14 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         assert sp["floor_ms"] == pytest.approx(
             tm["back_end"] + tm["okid_least_squares"] + tm["era_svd"])
         assert sp["hankel_shape"] == [6 * 40, 40]   # alpha m x beta r, full-state sensors
+        # the fast method's parts, round-robin with SRIM and each back to back
+        fs = alt["frequency_split"]
+        parts = {"srim_total", "frequency", "window_checks", "subspace_start", "one_pass",
+                 "payload_solve", "forced_response_test"}
+        assert set(fs["round_robin"]) == parts and set(fs["back_to_back"]) == parts
+        assert fs["passes"] >= 1
+        assert fs["needed_ms"] == pytest.approx(fs["round_robin"]["srim_total"]["median_ms"] / 3)
+        assert "Where the fast method's time goes" in (quick_report[0] / "bench.md").read_text()
     streaming = report["streaming"]
     assert streaming["step_costs"]["plant_step_us_linear"] > 0
     dds = streaming["dds"]
