@@ -1472,6 +1472,13 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
                          f"the whole paper chain, {share} the back end every method shares; the "
                          f"back end with the OKID least squares and the ERA Hankel SVD as "
                          f"implemented take {_f(sp['floor_ms'])} ms")
+        fs = alt.get("frequency_split")
+        if fs and "error" not in fs:
+            bb = {k: v["median_ms"] for k, v in fs["back_to_back"].items()}
+            floor = bb["window_checks"] + bb["subspace_start"] + bb["one_pass"]
+            parts.append(f"budget for 3x under noise ({fs['window']}): {_f(fs['needed_ms'])} ms "
+                         f"for the fast method, whose window checks, start and first pass alone "
+                         f"take {_f(floor)} ms (back to back)")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "
