@@ -812,26 +812,24 @@ def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
     with SRIM + the shared back end on the same window: the whole method, its window checks,
     the subspace start, one variable-projection pass from the start (with the window's basis set
     up, as the first pass does), the payload solve and the forced-response test at the method's
-    own result. ``needed_ms`` = SRIM's
-    time / 3; ``passes`` = the passes the method ran on this window."""
+    own result. ``needed_ms`` = SRIM's round-robin time / 3; ``floor_ms`` = the window checks,
+    the start and one pass back to back (what any window costs before the pass that confirms
+    the frequencies); ``passes`` = the passes the method ran on this window."""
     from payload_id.identification import identify
     from payload_id.identification.estimate import Estimate
     from payload_id.identification.frequency import (PayloadEquations, WindowBasis,
-                                                     assign_modes, fit_frequencies,
-                                                     forced_response_test, frequency_stage,
-                                                     subspace_eigenvalues)
+                                                     fit_frequencies, forced_response_test,
+                                                     frequency_stage, subspace_eigenvalues)
     from payload_id.identification.pipeline import check_window
-    from payload_id.identification.robust import _omega_band, output_error_model
+    from payload_id.identification.robust import output_error_model
 
     w = _windows(_record(full, "paper", 1.8), 1.8, noise, [1])[0]
     cfg = _config(full, "frequency")
     model = output_error_model(cfg.plant, cfg.sensors, DT)
     u, y = w.tau, w.y
     order = 2 * model.n_dof
-    bands = [_omega_band(model, j, cfg.rigid_frequency) for j in range(1, model.n_dof)]
-    started = assign_modes(subspace_eigenvalues(u, y, DT, order), bands, cfg.rigid_frequency,
-                           math.pi / DT, model.zeta)
     res = frequency_stage(model, u, y, cfg.rigid_frequency)
+    started = res.started
     last = WindowBasis(model, u, model.n_dof - 1)
     last.columns([res.fit.basis_omegas[j] for j in sorted(res.fit.basis_omegas)])
     options = {"method": "srim", "horizon": horizon, "order": 6, "find": "AC"}
@@ -850,10 +848,12 @@ def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
     mixed = time_round_robin(calls, reps)
     # each call back to back with itself: warm caches, so the parts add up to the whole
     alone = {k: time_round_robin({k: fn}, reps)[k] for k, fn in calls.items()}
+    bb = {k: v["stats"]["median_ms"] for k, v in alone.items()}
     return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": f"paper, noise {noise:g}, seed 1",
             "round_robin": {k: v["stats"] for k, v in mixed.items()},
             "back_to_back": {k: v["stats"] for k, v in alone.items()}, "passes": res.passes,
-            "needed_ms": mixed["srim_total"]["stats"]["median_ms"] / TARGET_SRIM_SPEEDUP}
+            "needed_ms": mixed["srim_total"]["stats"]["median_ms"] / TARGET_SRIM_SPEEDUP,
+            "floor_ms": bb["window_checks"] + bb["subspace_start"] + bb["one_pass"]}
 
 
 def _frequency_split_lines(fs: dict[str, Any] | None) -> list[str]:
@@ -864,8 +864,7 @@ def _frequency_split_lines(fs: dict[str, Any] | None) -> list[str]:
         return [f"The split of the fast method's time failed: {fs['error']}.", ""]
     rr, bb = fs["round_robin"], fs["back_to_back"]
     med = {k: v["median_ms"] for k, v in bb.items()}
-    n = fs["passes"]
-    floor = med["window_checks"] + med["subspace_start"] + med["one_pass"]
+    n, floor = fs["passes"], fs["floor_ms"]
     parts = floor + (n - 1) * med["one_pass"] + med["payload_solve"] \
         + med["forced_response_test"]
     verdict = "more than" if floor > fs["needed_ms"] else "within"
@@ -1474,11 +1473,9 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
                          f"implemented take {_f(sp['floor_ms'])} ms")
         fs = alt.get("frequency_split")
         if fs and "error" not in fs:
-            bb = {k: v["median_ms"] for k, v in fs["back_to_back"].items()}
-            floor = bb["window_checks"] + bb["subspace_start"] + bb["one_pass"]
             parts.append(f"budget for 3x under noise ({fs['window']}): {_f(fs['needed_ms'])} ms "
                          f"for the fast method, whose window checks, start and first pass alone "
-                         f"take {_f(floor)} ms (back to back)")
+                         f"take {_f(fs['floor_ms'])} ms (back to back)")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
         worst = min(ratios) if len(ratios) == len(sv["rows"]) else 0.0
         t.append(_target(f">= {TARGET_SRIM_SPEEDUP:g}x faster than mdof SRIM at equal or better "

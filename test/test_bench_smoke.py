@@ -97,6 +97,9 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         assert set(fs["round_robin"]) == parts and set(fs["back_to_back"]) == parts
         assert fs["passes"] >= 1
         assert fs["needed_ms"] == pytest.approx(fs["round_robin"]["srim_total"]["median_ms"] / 3)
+        bb = {k: v["median_ms"] for k, v in fs["back_to_back"].items()}
+        assert fs["floor_ms"] == pytest.approx(
+            bb["window_checks"] + bb["subspace_start"] + bb["one_pass"])
         assert "Where the fast method's time goes" in (quick_report[0] / "bench.md").read_text()
     streaming = report["streaming"]
     assert streaming["step_costs"]["plant_step_us_linear"] > 0
