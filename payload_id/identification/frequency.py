@@ -1,5 +1,5 @@
 """The fast method (``method="frequency"``): payload from the identified eigenfrequencies and the
-rigid-body inertia, in about 4 ms per 1.8 s window (the modal stage: 13-16 ms).
+rigid-body inertia, in about 3 ms per 1.8 s window (the modal stage: 14-16 ms).
 
 The paper reads the payload from (lambda^2 M0(m_e, J_e) + K) psi = 0 (Eq. 47) and so needs the
 mode shapes psi, which a realization loses first under noise (docs/sensitivity.md). This method
