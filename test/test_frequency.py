@@ -287,3 +287,21 @@ def test_forced_response_test_is_calibrated_where_the_forced_part_fixes_the_payl
         ratios.append(est.quality["forced_response_chi2"] / est.quality["forced_response_dof"])
     assert len(ratios) >= 18
     assert 0.6 < np.mean(ratios) < 1.4
+
+
+def test_a_pass_that_moves_a_frequency_out_of_range_abandons_the_start(monkeypatch) -> None:
+    """A Gauss-Newton step to a frequency <= 0 (or near Nyquist) means the start was not that
+    mode: the passes stop with a FrequencyMethodError naming it (the stage then tries the
+    periodogram start), instead of building a basis at a negative frequency."""
+    w = _window(FULL, PaperBurst(), 0.05, 1)
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    basis = frequency.WindowBasis(model, w.tau, 2)
+    real = frequency.fit_frequencies
+
+    def step_below_zero(b, y, omegas):
+        fit = real(b, y, omegas)
+        return replace(fit, omegas={**fit.omegas, 1: -23.9})
+
+    monkeypatch.setattr(frequency, "fit_frequencies", step_below_zero)
+    with pytest.raises(frequency.FrequencyMethodError, match="mode 1 to -23.9 rad/s"):
+        frequency._passes(model, basis, w.y, {1: 29.4, 2: 990.9})
