@@ -622,7 +622,11 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         if not (final or missing):
             # the payload waits for the last pass; but equations no positive payload satisfies
             # (any two of them) mean a start on something else: fail now, not after MAX_PASSES
-            PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa).best_start()
+            # (the frequencies' rows first: when two of them agree, kappa's row cannot change
+            # that, and kappa costs a Schur complement)
+            rows = PayloadEquations.build(model, fit.omegas, fit.sd, None)
+            if rows.count < 2 or not rows.pair_solutions():
+                PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa).best_start()
             omegas = fit.omegas
             continue
         eqs = PayloadEquations.build(model, fit.omegas, fit.sd, fit.kappa)
