@@ -305,3 +305,21 @@ def test_a_pass_that_moves_a_frequency_out_of_range_abandons_the_start(monkeypat
     monkeypatch.setattr(frequency, "fit_frequencies", step_below_zero)
     with pytest.raises(frequency.FrequencyMethodError, match="mode 1 to -23.9 rad/s"):
         frequency._passes(model, basis, w.y, {1: 29.4, 2: 990.9})
+
+
+def test_a_mode_never_identified_is_flagged_as_missing(monkeypatch) -> None:
+    """A PRBS window gives two frequencies and the rigid inertia; when the start misses mode 1 and
+    it cannot be placed (here: the model's frequency is forced out of range), the payload from
+    mode 2 and kappa is returned flagged, naming the missing mode, not as unsettled."""
+    w = _window(FULL, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.01, 1)
+    real_assign = frequency.assign_modes
+    monkeypatch.setattr(frequency, "assign_modes",
+                        lambda *a, **k: {j: x for j, x in real_assign(*a, **k).items() if j != 1})
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    real_freq = type(model).frequencies
+    monkeypatch.setattr(type(model), "frequencies",
+                        lambda self, th: np.concatenate([[0.0, -1.0], real_freq(self, th)[2:]]))
+    est = identify(w, _cfg())
+    assert est.status == "WARN", est.reasons
+    assert any("flexible mode(s) [1] not identified" in r for r in est.reasons), est.reasons
+    assert not any("did not settle" in r for r in est.reasons)

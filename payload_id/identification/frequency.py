@@ -782,7 +782,12 @@ def identify_frequency(window, config) -> Estimate:
         est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
                  f"the forced response (chi-square {res.forced_chi2:.3g} on "
                  f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
-    if not res.settled:
+    missing = [j for j in range(1, model.n_dof) if j not in res.fit.omegas]
+    if missing:
+        est.flag(WARN, f"flexible mode(s) {missing} not identified (neither the start nor the "
+                 f"model's frequency at the payload gave them): the payload rests on the other "
+                 f"equations alone ({WEAK})")
+    elif not res.settled:
         est.flag(WARN, f"the frequencies did not settle: the last of {res.passes} "
                  f"variable-projection passes still moved them by "
                  f"{q['frequency_last_step_sd']:.3g} SD, so they and their SDs are not the "
