@@ -18,6 +18,9 @@ from payload_id.model.sensors import SensorChannel, SensorSet
 from payload_id.simulation import PaperBurst, Prbs, add_noise, simulate
 
 FULL = full_state_sensors(2)
+ACCELEROMETERS = SensorSet((SensorChannel("theta", "encoder"), SensorChannel("theta_dot", "gyro"),
+                            SensorChannel("acc_1", "acceleration", position=0.5),
+                            SensorChannel("acc_2", "acceleration", position=1.0)))
 TRUTH = (PAPER_PLANT.payload_mass, PAPER_PLANT.payload_inertia)
 
 
@@ -205,11 +208,6 @@ def test_accelerometers_noise_free_pass_the_forced_response_test() -> None:
     assert abs(est.quality["forced_response_chi2"]) < 1e-3
 
 
-ACCELEROMETERS = SensorSet((SensorChannel("theta", "encoder"), SensorChannel("theta_dot", "gyro"),
-                            SensorChannel("acc_1", "acceleration", position=0.5),
-                            SensorChannel("acc_2", "acceleration", position=1.0)))
-
-
 def test_settled_rule() -> None:
     """Settled: a step below half an SD, or quadratic convergence (step contracting 4x and the
     predicted next step s^3 / s_prev^2 below 0.01 SD) over the same modes."""
@@ -226,8 +224,8 @@ def test_frequencies_that_did_not_settle_are_flagged(monkeypatch) -> None:
     is the last: the estimate says so instead of passing for the optimum."""
     w = _window(FULL, PaperBurst(), 0.05, 3)
     est = identify(w, _cfg())
-    assert est.status == "OK", est.reasons
-    assert est.quality["frequency_last_step_sd"] <= 0.5 or est.quality["frequency_passes"] >= 2
+    assert est.status == "OK", est.reasons  # with the default limit it settles, unflagged
+    assert est.quality["frequency_passes"] >= 2
     monkeypatch.setattr(frequency, "MAX_PASSES", 1)
     one = identify(w, _cfg())
     assert one.quality["frequency_passes"] == 1
