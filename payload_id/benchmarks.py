@@ -158,8 +158,9 @@ def time_round_robin(calls: dict[str, Callable[[], Any]], repeats: int, warmup: 
     a shared machine hits each alike). Returns per name: ``stats`` of the timed calls, ``first_ms``
     (the first warm-up call), ``results`` (return values of the timed calls), ``seconds``.
 
-    The cyclic garbage collector is off during the loop, as in ``timeit`` (one collection
-    before it): a ``gc.collect()`` before every call, as here until 2026-12-14, added
+    The cyclic garbage collector is off during the loop, as ``timeit`` turns it off (and one
+    collection runs before the loop): a ``gc.collect()`` before every call, as here until
+    2026-12-14, added
     0.4-0.9 ms to every call of a few ms (the paper window at 5 % noise: SRIM 1.66 -> 2.57 ms,
     the paper chain 1.68 -> 2.39 ms, the window checks alone 0.10 -> 0.51 ms), the allocator
     and caches refilling after the collection, not the method's work."""
@@ -728,11 +729,10 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
             out["split"] = _time_split(plan, alts, full, min(plan.srim_horizons))
         except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
             out["split"] = {"error": f"{type(exc).__name__}: {exc}"}
-        noise = max(plan.alt_noise)
-        log(f"alternatives: where the fast method's time goes (paper excitation, noise {noise:g})")
+        log("alternatives: where the fast method's time goes (paper excitation, highest noise)")
         try:
             out["frequency_split"] = _frequency_split(plan, alts, full, min(plan.srim_horizons),
-                                                      noise)
+                                                      max(plan.alt_noise))
         except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
             out["frequency_split"] = {"error": f"{type(exc).__name__}: {exc}"}
     return out

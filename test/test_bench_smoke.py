@@ -92,10 +92,11 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         assert sp["hankel_shape"] == [6 * 40, 40]   # alpha m x beta r, full-state sensors
         # the fast method's parts, round-robin with SRIM and each back to back
         fs = alt["frequency_split"]
+        assert "error" not in fs, fs
         parts = {"srim_total", "frequency", "window_checks", "subspace_start", "one_pass",
                  "payload_solve", "forced_response_test"}
         assert set(fs["round_robin"]) == parts and set(fs["back_to_back"]) == parts
-        assert fs["passes"] >= 1
+        assert fs["passes"] == 1  # the quick plan's window is noise-free: settled in one pass
         assert fs["needed_ms"] == pytest.approx(fs["round_robin"]["srim_total"]["median_ms"] / 3)
         bb = {k: v["median_ms"] for k, v in fs["back_to_back"].items()}
         assert fs["floor_ms"] == pytest.approx(

@@ -254,7 +254,9 @@ def test_restart_candidates_put_a_wrong_frequency_back() -> None:
         assert {j for j, _ in candidates} == {1, 2}
         err = {j: min(abs(w / truth[j] - 1) for k, w in candidates if k == j) for j in (1, 2)}
         assert err[bad] < 1e-6          # one root of the other two equations is the truth
-        assert err[3 - bad] > 1e-4      # the right frequency is not moved to a wrong one's place
+        # the right frequency's candidates are wrong (the other pair contains the bad row):
+        # the equations cannot tell which row is wrong, the restarts' data fit has to
+        assert err[3 - bad] > 1e-4
 
 
 def test_a_start_no_payload_explains_is_abandoned_early() -> None:
@@ -305,19 +307,53 @@ def test_a_pass_that_moves_a_frequency_out_of_range_abandons_the_start(monkeypat
         frequency._passes(model, basis, w.y, {1: 29.4, 2: 990.9})
 
 
-def test_a_mode_never_identified_is_flagged_as_missing(monkeypatch) -> None:
-    """A PRBS window gives two frequencies and the rigid inertia; when the start misses mode 1 and
-    it cannot be placed (here: the model's frequency is forced out of range), the payload from
-    mode 2 and kappa is returned flagged, naming the missing mode, not as unsettled."""
+def test_a_mode_never_identified_is_an_error_when_two_payloads_remain(monkeypatch) -> None:
+    """A PRBS window gives two frequencies and the rigid inertia. When the start misses mode 1 and
+    it cannot be placed (here: the model's frequency is forced out of range), mode 2 and kappa
+    remain, and two payloads satisfy them exactly: ERROR naming the missing mode and both
+    payloads, values withheld (not a payload chosen by rounding, not "did not settle")."""
     w = _window(FULL, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.01, 1)
+    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
+    # the shared cached model: its derived caches (bands, tapers) must not keep patched values
+    monkeypatch.setattr(model, "derived", {})
     real_assign = frequency.assign_modes
     monkeypatch.setattr(frequency, "assign_modes",
                         lambda *a, **k: {j: x for j, x in real_assign(*a, **k).items() if j != 1})
-    model = output_error_model(PAPER_PLANT, FULL, 1e-3)
     real_freq = type(model).frequencies
     monkeypatch.setattr(type(model), "frequencies",
                         lambda self, th: np.concatenate([[0.0, -1.0], real_freq(self, th)[2:]]))
     est = identify(w, _cfg())
-    assert est.status == "WARN", est.reasons
-    assert any("flexible mode(s) [1] not identified" in r for r in est.reasons), est.reasons
+    assert est.status == "ERROR", est.reasons
+    why = [r for r in est.reasons if "flexible mode(s) [1] not identified" in r]
+    assert why and "exact solutions" in why[0] and why[0].count(" kg m^2)") == 2, est.reasons
     assert not any("did not settle" in r for r in est.reasons)
+    assert math.isnan(est.mass) and math.isnan(est.inertia)
+
+
+def test_a_missing_mode_enters_at_the_root_the_data_prefer() -> None:
+    """Full states, PRBS, 5 % noise, seed 8: the start misses mode 1, and mode 2 with kappa have
+    two exact payloads. Which root placed mode 1 was decided by rounding (a fresh model gave
+    WARN at 378 kg, the cached one OK at 99.9 kg); each root now gets a pass and the better data
+    fit wins, so both agree and are right."""
+    from payload_id.identification.refine import OutputErrorModel
+
+    w = _window(FULL, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.05, 8)
+    fresh = frequency_stage(OutputErrorModel(PAPER_PLANT, FULL, 1e-3), w.tau, w.y)
+    est = identify(w, _cfg())
+    assert est.status == "OK", est.reasons
+    assert np.allclose(fresh.theta, [est.mass, est.inertia], rtol=1e-9, atol=0)
+    assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
+    assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia
+
+
+def test_a_restart_replaces_the_run_only_when_it_fits_the_data_better() -> None:
+    """Accelerometers, PRBS, 5 % noise, seed 2: the start takes a spurious 181 rad/s for mode 1.
+    Of the restarts, one converges to the true 29.45 rad/s and fits the data; a later one
+    settles at 51 rad/s with a smaller payload chi-square but a worse data fit than that run. It
+    must not replace it (compared with the first run instead, it did: 373 % off, flagged)."""
+    est = identify(_window(ACCELEROMETERS, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.05, 2),
+                   _cfg(ACCELEROMETERS))
+    assert est.status == "OK", est.reasons
+    assert est.quality["omega_identified:1"] == pytest.approx(29.43, abs=0.1)
+    assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
+    assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia

@@ -75,7 +75,12 @@ RESTART_GAP_SD = 5.0
 
 
 class FrequencyMethodError(ValueError):
-    """The window does not determine the payload through the frequency method."""
+    """The window does not determine the payload through the frequency method; ``modes``: the
+    flexible modes whose start the passes abandoned (empty when the error is not about one)."""
+
+    def __init__(self, message: str, modes: tuple[int, ...] = ()):
+        super().__init__(message)
+        self.modes = tuple(modes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -114,16 +119,17 @@ def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],
                  rigid_frequency: float, nyquist: float, zeta: float = 0.0) -> dict[int, float]:
     """{mode j: undamped-frequency estimate}: per band of flexible mode j (1-based), the
     oscillating realized eigenvalue in it whose damping ratio is nearest the model's ``zeta``
-    (each used once). A small realization's spurious modes are heavily damped: on a PRBS window
-    at 5 % noise it gave 990.9 rad/s (damping 0.000) and 1599.1 rad/s (0.271) in the second
-    mode's band, and the band's geometric centre (1290 rad/s, the rule before) is nearer the
-    spurious one."""
+    (each used once; a negative damping ratio, an unstable pole no link has, counts twice). A
+    small realization's spurious modes are heavily damped: on a PRBS window at 5 % noise it
+    gave 990.9 rad/s (damping 0.000) and 1599.1 rad/s (0.271) in the second mode's band, and
+    the band's geometric centre (1290 rad/s, the rule before) is nearer the spurious one."""
     w = np.abs(eigenvalues)
     cand = sorted((float(x), float(-lam.real / x)) for x, lam in zip(w, eigenvalues)
                   if lam.imag > 1e-9 * max(x, 1.0) and rigid_frequency <= x < 0.98 * nyquist)
     out: dict[int, float] = {}
     for j, (lo, hi) in enumerate(bands, start=1):
-        inside = [(abs(d - zeta), x) for x, d in cand if lo <= x <= hi and x not in out.values()]
+        inside = [(abs(d - zeta) + max(-d, 0.0), x) for x, d in cand
+                  if lo <= x <= hi and x not in out.values()]
         if inside:
             out[j] = min(inside)[1]
     return out
@@ -538,12 +544,15 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
     qf = q[:, :, free]
     inner = np.einsum("aik,bik->ab", (q @ gi) * w[:, None], q) \
         - np.einsum("aik,bik->ab", (qf @ gfi) * w[:, None], qf)
-    chi2 = inner[0, 0]
+    # (B^T B + C^-1)^-1 = (I + C B^T B)^-1 C: no inverse of C, so a singular C (a payload
+    # direction known exactly) simply allows no shift along it
+    bta, btb = inner[1:, 0], inner[1:, 1:]
+    cov = np.asarray(covariance, float)
     try:
-        shrink = np.linalg.solve(inner[1:, 1:] + np.linalg.inv(covariance), inner[1:, 0])
-        chi2 -= float(inner[1:, 0] @ shrink)
+        shrink = np.linalg.solve(np.eye(2) + cov @ btb, cov @ bta)
+        chi2 = float(inner[0, 0] - bta @ shrink)
     except np.linalg.LinAlgError:
-        pass  # a singular payload covariance: the payload cannot move (|R e|^2 as it is)
+        chi2 = math.nan
     return chi2, max(m * (r_all - r_free), 1)
 
 
@@ -585,16 +594,18 @@ class _Run:
 
 def _settled(step_sd: np.ndarray, previous: np.ndarray | None) -> bool:
     """Whether a pass's stepped frequencies are the optimum's to a small fraction of an SD: its
-    step is below :data:`SETTLED_SD`, or Gauss-Newton is visibly converging quadratically (the
-    step at least 4x smaller than the last pass's, over the same modes) and the next step it
-    predicts, s^3 / s_prev^2 (each step ~ c s_prev^2), is below 0.01 SD."""
+    step is below :data:`SETTLED_SD`, or it is at most 3 SD and Gauss-Newton is visibly
+    converging quadratically (the step at least 4x smaller than the last pass's, over the same
+    modes) and the next step it predicts, s^3 / s_prev^2 (each step ~ c s_prev^2), is below
+    0.01 SD. The pass's covariance is that of its own (pre-step) frequencies: within 3 SD of
+    the optimum it changes by well under 1 %."""
     s = float(np.max(step_sd))
     if s <= SETTLED_SD:
         return True
     if previous is None or previous.shape != step_sd.shape:
         return False
     s_prev = float(np.max(previous))
-    return s <= 0.25 * s_prev and s**3 <= 0.01 * s_prev**2
+    return s <= 3.0 and s <= 0.25 * s_prev and s**3 <= 0.01 * s_prev**2
 
 
 def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
@@ -613,7 +624,8 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
             raise FrequencyMethodError(
                 "the variable projection moved " + ", ".join(
                     f"mode {j} to {w:.6g} rad/s" for j, w in lost.items())
-                + f" (outside (0, {0.98 * nyq:.6g}) rad/s): its start was not that mode")
+                + f" (outside (0, {0.98 * nyq:.6g}) rad/s): its start was not that mode",
+                tuple(lost))
         missing = [j for j in range(1, model.n_dof) if j not in fit.omegas]
         # MAX_PASSES once every mode is in (a mode entering restarts the count)
         final = not missing and (settled or passes - entered >= MAX_PASSES)
@@ -634,11 +646,36 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         om_model = model.frequencies(theta)
         if final:
             return _Run(fit, eqs, theta, cov, chi2, om_model, passes, settled and not missing)
-        omegas = dict(fit.omegas)
-        for j in missing:  # a mode the start missed: at the model's frequency for this payload
-            if 0 < om_model[j] < 0.98 * nyq:
-                omegas[j] = float(om_model[j])
+        omegas = _enter_missing(model, basis, y, fit, eqs, theta, missing)
         entered = passes
+
+
+def _enter_missing(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
+                   fit: FrequencyFit, eqs: PayloadEquations, theta: np.ndarray,
+                   missing: list[int]) -> dict[int, float]:
+    """The next pass's frequencies: ``fit``'s, with each mode the start missed at the model's
+    frequency for the payload. Two equations (one frequency and kappa) often have two positive
+    roots, equally exact: then each root's frequencies are tried for one pass and the one that
+    fits the data better (noise-weighted residual) is kept, not the one rounding prefers."""
+    nyq = math.pi / model.dt
+    thetas = eqs.pair_solutions() if eqs.count == 2 else [theta]
+    cands = []
+    for th in thetas or [theta]:
+        om = model.frequencies(th)
+        cand = dict(fit.omegas)
+        cand.update({j: float(om[j]) for j in missing if 0 < om[j] < 0.98 * nyq})
+        if cand not in cands:
+            cands.append(cand)
+    if len(cands) == 1:
+        return cands[0]
+    w = 1.0 / fit.noise_sd**2
+    scored = []
+    for cand in cands:
+        try:
+            scored.append((float(fit_frequencies(basis, y, cand).resid2 @ w), len(scored)))
+        except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
+            continue
+    return cands[min(scored)[1]] if scored else cands[0]
 
 
 @functools.lru_cache(maxsize=16)
@@ -668,12 +705,10 @@ def _restart_candidates(model: OutputErrorModel, run: _Run) -> list[tuple[int, f
         rest = run.equations.without(j)
         try:
             thetas = rest.pair_solutions() if rest.count == 2 else [rest.solve()[0]]
+            freqs = [float(model.frequencies(theta)[j]) for theta in thetas]
         except (FrequencyMethodError, np.linalg.LinAlgError):
             continue
-        for theta in thetas:
-            w_j = float(model.frequencies(theta)[j])
-            if w_j > 0:
-                out.append((abs(w_j - run.fit.omegas[j]) / run.fit.sd[j], j, w_j))
+        out += [(abs(w_j - run.fit.omegas[j]) / run.fit.sd[j], j, w_j) for w_j in freqs if w_j > 0]
     return [(j, w_j) for _, j, w_j in sorted(out, reverse=True)]
 
 
@@ -702,21 +737,24 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     basis = WindowBasis(model, u, model.n_dof - 1)
     try:
         run = _passes(model, basis, y, dict(started))
-    except FrequencyMethodError:
+    except FrequencyMethodError as exc:
         # the small realization took something else for the first flexible mode (weakly
         # observed, e.g. through strain gauges only): start it at the peak of the residual
-        # periodogram instead, as the modal stage does
+        # periodogram instead, as the modal stage does; another mode whose start was lost
+        # enters at the model's frequency instead
         rms = np.sqrt(np.mean(y**2, axis=1))
         w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], True, {})
-        run = _passes(model, basis, y, {**started, 1: w1})
+        start = {j: w for j, w in started.items() if j not in exc.modes}
+        run = _passes(model, basis, y, {**start, 1: w1})
     passes = run.passes
     gaps = _gaps(run.fit, run.omega_model)
     if run.equations.count > 2 and (max(gaps.values()) > RESTART_GAP_SD
                                     or run.chi2 > _chi2_limit(run.equations.count - 2)):
         # restart each disagreeing mode once at the frequency the other equations give it; a
-        # restart replaces the best run so far when it has converged, agrees better with the
-        # model and fits the data at least as well (a wrong model must not pull a frequency
-        # off the data)
+        # restart replaces the best run so far when it has converged, has as many equations as
+        # the first run (fewer would make its chi-square small by having less to test), agrees
+        # better with the model and fits the data at least as well (a wrong model must not pull
+        # a frequency off the data)
         w2 = 1.0 / run.fit.noise_sd**2
         first = run
         for j, w_j in _restart_candidates(model, first):
@@ -727,7 +765,8 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
                 continue
             passes += again.passes
-            if again.settled and again.chi2 < run.chi2 and \
+            if again.settled and again.equations.count == first.equations.count and \
+                    again.chi2 < run.chi2 and \
                     float(again.fit.resid2 @ w2) <= float(run.fit.resid2 @ w2) + 1.0:
                 run = again
     forced = forced_response_test(basis, y, run.fit, run.theta, run.covariance)
@@ -778,18 +817,28 @@ def identify_frequency(window, config) -> Estimate:
     bad = [f"mode {j}: identified {res.fit.omegas[j]:.6g} rad/s, model {res.omega_model[j]:.6g} "
            f"rad/s ({g:.3g} SD)" for j, g in gaps.items() if g > gmax]
     q["forced_response_chi2"], q["forced_response_dof"] = res.forced_chi2, float(res.forced_dof)
-    if res.forced_chi2 > _chi2_limit(res.forced_dof):
+    if not res.forced_chi2 <= _chi2_limit(res.forced_dof):  # NaN fails too
         est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
                  f"the forced response (chi-square {res.forced_chi2:.3g} on "
                  f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
     missing = [j for j in range(1, model.n_dof) if j not in res.fit.omegas]
+    roots = res.equations.pair_solutions() if res.equations.count == 2 else []
+    if missing and len(roots) > 1:
+        # one frequency and kappa: two payloads satisfy them exactly, the data cannot choose
+        est.flag(ERROR, f"flexible mode(s) {missing} not identified, and the remaining two "
+                 "equations have " + " and ".join(f"({t[0]:.4g} kg, {t[1]:.4g} kg m^2)"
+                                                  for t in roots)
+                 + f" as exact solutions: the window does not determine the payload ({WEAK})")
+        est.mass = est.inertia = math.nan
+        est.covariance = np.full((2, 2), np.nan)
+        return est
     if missing:
         est.flag(WARN, f"flexible mode(s) {missing} not identified (neither the start nor the "
                  f"model's frequency at the payload gave them): the payload rests on the other "
                  f"equations alone ({WEAK})")
     elif not res.settled:
-        est.flag(WARN, f"the frequencies did not settle: the last of {res.passes} "
-                 f"variable-projection passes still moved them by "
+        est.flag(WARN, f"the frequencies did not settle: after {res.passes} "
+                 f"variable-projection passes (all starts) the last still moved them by "
                  f"{q['frequency_last_step_sd']:.3g} SD, so they and their SDs are not the "
                  f"optimum's ({WEAK})")
     # the SDs have a rounding floor (SD_FLOOR), so both tests hold on noise-free data too

@@ -795,7 +795,9 @@ def output_error_model(plant, sensors, dt: float) -> OutputErrorModel:
     if model is None:
         if len(_MODEL_CACHE) > 32:
             _MODEL_CACHE.clear()
-        model = _MODEL_CACHE[key] = OutputErrorModel(plant, sensors, dt)
+        # built with the key's dt: every window whose dt rounds to it gets the same model,
+        # whichever came first (identify passes median(diff(t)), 1e-3 + 1 ulp for a 1 kHz stamp)
+        model = _MODEL_CACHE[key] = OutputErrorModel(plant, sensors, key[2])
     return model
 
 
