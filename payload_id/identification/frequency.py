@@ -824,7 +824,8 @@ def identify_frequency(window, config) -> Estimate:
     missing = [j for j in range(1, model.n_dof) if j not in res.fit.omegas]
     roots = res.equations.pair_solutions() if res.equations.count == 2 else []
     if missing and len(roots) > 1:
-        # one frequency and kappa: two payloads satisfy them exactly, the data cannot choose
+        # one frequency and kappa: two payloads satisfy them exactly and the equations cannot
+        # choose between them (the method does not guess)
         est.flag(ERROR, f"flexible mode(s) {missing} not identified, and the remaining two "
                  "equations have " + " and ".join(f"({t[0]:.4g} kg, {t[1]:.4g} kg m^2)"
                                                   for t in roots)
