@@ -261,6 +261,12 @@ def test_estimate_stores_only_a_physical_payload():
         assert est.status == ERROR and "physically inconsistent estimate" in est.reasons[0]
         assert np.isnan(est.mass) and np.isnan(est.inertia)
         assert np.all(np.isnan(est.covariance))  # no covariance of a withheld estimate
+    # an uninformative estimate (relative SD >= 100 %) is withheld the same way
+    vague = Estimate()
+    assert vague.set_payload(100.0, 200.0, np.diag([150.0**2, 0.04]))
+    vague.flag_uncertainty(1.5, 0.05)
+    assert vague.status == ERROR and "uninformative" in vague.reasons[0]
+    assert np.isnan(vague.mass) and np.all(np.isnan(vague.covariance))
 
 
 def test_estimate_records_noise_per_channel_and_relative_to_the_channel_rms():

@@ -77,12 +77,19 @@ class Estimate:
         """Store (m_e [kg], J_e [kg m^2]) and their covariance if physically possible (both
         finite and > 0); otherwise flag ERROR with the values, keep NaN, and return False."""
         if not (math.isfinite(mass) and math.isfinite(inertia) and mass > 0 and inertia > 0):
-            self.flag(ERROR, f"physically inconsistent estimate: mass {mass:.4g} kg, inertia "
-                      f"{inertia:.4g} kg m^2 (both must be > 0)")
+            self.withhold(f"physically inconsistent estimate: mass {mass:.4g} kg, inertia "
+                          f"{inertia:.4g} kg m^2 (both must be > 0)")
             return False
         self.mass, self.inertia = float(mass), float(inertia)
         self.covariance = np.asarray(covariance, float)
         return True
+
+    def withhold(self, reason: str) -> None:
+        """ERROR with ``reason``, the payload and its covariance withheld (NaN): no method
+        publishes a number it says is wrong."""
+        self.flag(ERROR, reason)
+        self.mass = self.inertia = math.nan
+        self.covariance = np.full((2, 2), np.nan)
 
     def flag_uncertainty(self, relative_sd: float, max_relative_sd: float) -> None:
         """Judge the precision: ``relative_sd`` = max(SD_m / m, SD_J / J).
@@ -97,10 +104,9 @@ class Estimate:
             return
         why = WEAK
         if not relative_sd < UNINFORMATIVE_RELATIVE_SD:
-            self.flag(ERROR, f"uninformative: relative SD {100 * relative_sd:.3g} % >= "
-                      f"{100 * UNINFORMATIVE_RELATIVE_SD:.3g} % ({why}); estimate withheld "
-                      f"(was {self.mass:.4g} kg, {self.inertia:.4g} kg m^2)")
-            self.mass = self.inertia = math.nan
+            self.withhold(f"uninformative: relative SD {100 * relative_sd:.3g} % >= "
+                          f"{100 * UNINFORMATIVE_RELATIVE_SD:.3g} % ({why}); estimate withheld "
+                          f"(was {self.mass:.4g} kg, {self.inertia:.4g} kg m^2)")
             return
         self.flag(WARN, f"uncertain: relative SD {100 * relative_sd:.3g} % > "
                   f"{100 * max_relative_sd:.3g} % ({why})")

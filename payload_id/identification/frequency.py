@@ -822,16 +822,14 @@ def identify_frequency(window, config) -> Estimate:
                  f"the forced response (chi-square {res.forced_chi2:.3g} on "
                  f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
     missing = [j for j in range(1, model.n_dof) if j not in res.fit.omegas]
-    roots = res.equations.pair_solutions() if res.equations.count == 2 else []
-    if missing and len(roots) > 1:
+    roots = res.equations.pair_solutions() if missing and res.equations.count == 2 else []
+    if len(roots) > 1:
         # one frequency and kappa: two payloads satisfy them exactly and the equations cannot
         # choose between them (the method does not guess)
-        est.flag(ERROR, f"flexible mode(s) {missing} not identified, and the remaining two "
-                 "equations have " + " and ".join(f"({t[0]:.4g} kg, {t[1]:.4g} kg m^2)"
-                                                  for t in roots)
-                 + f" as exact solutions: the window does not determine the payload ({WEAK})")
-        est.mass = est.inertia = math.nan
-        est.covariance = np.full((2, 2), np.nan)
+        est.withhold(f"flexible mode(s) {missing} not identified, and the remaining two "
+                     "equations have " + " and ".join(f"({t[0]:.4g} kg, {t[1]:.4g} kg m^2)"
+                                                      for t in roots)
+                     + f" as exact solutions: the window does not determine the payload ({WEAK})")
         return est
     if missing:
         est.flag(WARN, f"flexible mode(s) {missing} not identified (neither the start nor the "
