@@ -49,7 +49,7 @@ import scipy.signal
 import scipy.stats
 
 from payload_id.identification.estimate import inverse_information
-from payload_id.model.manipulator import ManipulatorModel
+from payload_id.model.manipulator import ManipulatorModel, undamped_modes
 from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
 
@@ -128,31 +128,16 @@ class OutputErrorModel:
 
     def modes(self, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(omega (N,), V (N, N) mass-normalised, g = V^T L (N,)) at payload ``theta``."""
-        m0 = self.mass_matrix(theta)
-        # generalised symmetric eigenproblem by Cholesky whitening (numpy; scipy's wrapper costs
-        # more than the 3x3 problem itself)
-        lo = np.linalg.cholesky(m0)
-        li = np.linalg.inv(lo)
-        kk = li @ self.stiffness @ li.T
-        w2, wv = np.linalg.eigh(0.5 * (kk + kk.T))
-        v = li.T @ wv
-        w2 = np.where(w2 < 1e-12 * max(float(np.max(np.abs(w2))), 1.0), 0.0, w2)
-        return np.sqrt(w2), v, v.T @ self.l_in
+        omega, v = undamped_modes(self.stiffness, self.mass_matrix(theta))
+        return omega, v, v.T @ self.l_in
 
     def modes_batch(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`modes` for payloads ``thetas`` (B, 2): omega (B, N), V (B, N, N), g (B, N)."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         m0 = self.m_link[None] + th[:, 0, None, None] * self.a_m[None] \
             + th[:, 1, None, None] * self.a_j[None]
-        lo = np.linalg.cholesky(m0)
-        li = np.linalg.inv(lo)
-        lit = np.swapaxes(li, 1, 2)
-        kk = li @ self.stiffness[None] @ lit
-        w2, wv = np.linalg.eigh(0.5 * (kk + np.swapaxes(kk, 1, 2)))
-        v = lit @ wv
-        top = np.maximum(np.max(np.abs(w2), axis=1, keepdims=True), 1.0)
-        w2 = np.where(w2 < 1e-12 * top, 0.0, w2)
-        return np.sqrt(w2), v, np.einsum("bij,i->bj", v, self.l_in)
+        omega, v = undamped_modes(self.stiffness, m0)
+        return omega, v, np.einsum("bij,i->bj", v, self.l_in)
 
     def frequencies(self, theta) -> np.ndarray:
         return self.modes(theta)[0]

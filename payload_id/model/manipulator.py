@@ -24,10 +24,26 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
 
 from payload_id.model.beam import ModalCoefficients, ModeShapes
 from payload_id.model.parameters import PlantParameters
+
+
+def undamped_modes(stiffness: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(omega [rad/s] ascending, V mass-normalised: V^T M V = I) of K v = omega^2 M v, for one
+    mass matrix (N, N) or a stack (B, N, N) (then omega (B, N), V (B, N, N)).
+
+    Cholesky whitening: M = L L^T, eigh of L^-1 K L^-T, V = L^-T W (numpy; scipy's generalized
+    eigh wrapper costs more than the 3x3 problem itself). omega^2 below 1e-12 of the largest
+    (or of 1) is the rigid mode's rounding and is set to 0. A mass matrix that is not positive
+    definite (a non-physical payload) raises numpy.linalg.LinAlgError."""
+    lo = np.linalg.cholesky(mass)
+    li = np.linalg.inv(lo)
+    lit = np.swapaxes(li, -1, -2)
+    kk = li @ stiffness @ lit
+    w2, wv = np.linalg.eigh(0.5 * (kk + np.swapaxes(kk, -1, -2)))
+    top = np.maximum(np.max(np.abs(w2), axis=-1, keepdims=True), 1.0)
+    return np.sqrt(np.where(w2 < 1e-12 * top, 0.0, w2)), lit @ wv
 
 
 @dataclass(frozen=True)
@@ -118,9 +134,7 @@ class ManipulatorModel:
     @cached_property
     def undamped_modes(self) -> tuple[np.ndarray, np.ndarray]:
         """(omega [rad/s] ascending, V mass-normalised: V^T M0 V = I) of (K, M0)."""
-        w2, v = scipy.linalg.eigh(self.stiffness_matrix, self.mass_matrix0)
-        w2 = np.clip(w2, 0.0, None)
-        return np.sqrt(w2), v
+        return undamped_modes(self.stiffness_matrix, self.mass_matrix0)
 
     @cached_property
     def damping_matrix(self) -> np.ndarray:
@@ -142,9 +156,8 @@ class ManipulatorModel:
         [kg m^2]): eigh(K, M0(mass, inertia)), the computation of ``ManipulatorModel(
         params.with_payload(mass, inertia)).natural_frequencies`` without rebuilding the
         mode-shape integrals."""
-        w2, _ = scipy.linalg.eigh(self.stiffness_matrix,
-                                  self.mass_matrix_at(float(mass), float(inertia)))
-        return np.sqrt(np.clip(w2, 0.0, None))
+        return undamped_modes(self.stiffness_matrix,
+                              self.mass_matrix_at(float(mass), float(inertia)))[0]
 
     # --- nonlinear right-hand side -------------------------------------------------------
     def velocity_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
