@@ -136,6 +136,24 @@ def test_inconsistent_equations_are_flagged_not_returned_silently() -> None:
             assert any("payload equations disagree" in r for r in est.reasons), est.reasons
 
 
+def test_passes_count_every_pass_run(monkeypatch) -> None:
+    """frequency_passes counts every variable-projection pass on the window: those of restarts
+    that ended in an error and the one-pass trials of a missing mode's roots too (on these
+    windows the count before had left out 2 of 6 and 2 of 5 passes)."""
+    real = frequency.fit_frequencies
+    for sensors, seed in ((FULL, 2), (ACCELEROMETERS, 1)):
+        w = _window(sensors, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.05, seed)
+        calls = []
+
+        def counted(b, y, omegas):
+            calls.append(1)
+            return real(b, y, omegas)
+
+        monkeypatch.setattr(frequency, "fit_frequencies", counted)
+        res = frequency_stage(output_error_model(PAPER_PLANT, sensors, 1e-3), w.tau, w.y)
+        assert res.passes == len(calls) >= 3, (res.passes, len(calls))
+
+
 def test_stage_reports_passes_and_equations() -> None:
     w = _window(FULL, Prbs(amplitude=20.0, bit_time=0.01, seed=0), 0.01, 1)
     model = output_error_model(PAPER_PLANT, FULL, 1e-3)

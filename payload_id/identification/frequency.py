@@ -559,7 +559,7 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
 @dataclass(frozen=True)
 class FrequencyStageResult:
     """The payload, its covariance, the equations' chi-square and dof, the last pass's fit and
-    equations, the modes the subspace start found, the passes run (all starts), the model's
+    equations, the modes the subspace start found, the passes run (:class:`_PassCount`), the model's
     frequencies at the payload, the forced-response test (:func:`forced_response_test`) and
     whether the last pass's frequencies settled (:func:`_settled`)."""
 
@@ -588,7 +588,6 @@ class _Run:
     covariance: np.ndarray
     chi2: float
     omega_model: np.ndarray
-    passes: int
     settled: bool
 
 
@@ -608,14 +607,25 @@ def _settled(step_sd: np.ndarray, previous: np.ndarray | None) -> bool:
     return s <= 3.0 and s <= 0.25 * s_prev and s**3 <= 0.01 * s_prev**2
 
 
+class _PassCount:
+    """The variable-projection passes run on one window: every start's, the one-pass trials of
+    a missing mode's roots, and those of starts that ended in an error."""
+
+    def __init__(self) -> None:
+        self.n = 0
+
+
 def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
-            omegas: dict[int, float]) -> _Run:
-    """Variable-projection passes from ``omegas`` until settled (at most MAX_PASSES)."""
+            omegas: dict[int, float], count: _PassCount | None = None) -> _Run:
+    """Variable-projection passes from ``omegas`` until settled (at most MAX_PASSES), each
+    counted in ``count``."""
     nyq = math.pi / model.dt
+    count = count if count is not None else _PassCount()
     passes = entered = 0
     previous = None
     while True:
         passes += 1
+        count.n += 1
         fit = fit_frequencies(basis, y, omegas)
         settled = _settled(fit.step_sd, previous)
         previous = fit.step_sd
@@ -645,14 +655,14 @@ def _passes(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
         theta, cov, chi2 = eqs.solve()
         om_model = model.frequencies(theta)
         if final:
-            return _Run(fit, eqs, theta, cov, chi2, om_model, passes, settled and not missing)
-        omegas = _enter_missing(model, basis, y, fit, eqs, theta, missing)
+            return _Run(fit, eqs, theta, cov, chi2, om_model, settled and not missing)
+        omegas = _enter_missing(model, basis, y, fit, eqs, theta, missing, count)
         entered = passes
 
 
 def _enter_missing(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
                    fit: FrequencyFit, eqs: PayloadEquations, theta: np.ndarray,
-                   missing: list[int]) -> dict[int, float]:
+                   missing: list[int], count: _PassCount) -> dict[int, float]:
     """The next pass's frequencies: ``fit``'s, with each mode the start missed at the model's
     frequency for the payload. Two equations (one frequency and kappa) often have two positive
     roots, equally exact: then each root's frequencies are tried for one pass and the one that
@@ -671,6 +681,7 @@ def _enter_missing(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
     w = 1.0 / fit.noise_sd**2
     scored = []
     for cand in cands:
+        count.n += 1
         try:
             scored.append((float(fit_frequencies(basis, y, cand).resid2 @ w), len(scored)))
         except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
@@ -735,8 +746,9 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         raise FrequencyMethodError("the subspace start found no oscillating mode in any "
                                    f"flexible mode's possible band ({WEAK})")
     basis = WindowBasis(model, u, model.n_dof - 1)
+    count = _PassCount()
     try:
-        run = _passes(model, basis, y, dict(started))
+        run = _passes(model, basis, y, dict(started), count)
     except FrequencyMethodError as exc:
         # the small realization took something else for the first flexible mode (weakly
         # observed, e.g. through strain gauges only): start it at the peak of the residual
@@ -745,8 +757,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         rms = np.sqrt(np.mean(y**2, axis=1))
         w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], True, {})
         start = {j: w for j, w in started.items() if j not in exc.modes}
-        run = _passes(model, basis, y, {**start, 1: w1})
-    passes = run.passes
+        run = _passes(model, basis, y, {**start, 1: w1}, count)
     gaps = _gaps(run.fit, run.omega_model)
     if run.equations.count > 2 and (max(gaps.values()) > RESTART_GAP_SD
                                     or run.chi2 > _chi2_limit(run.equations.count - 2)):
@@ -761,10 +772,9 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             omegas = dict(first.fit.omegas)
             omegas[j] = w_j
             try:
-                again = _passes(model, basis, y, omegas)
+                again = _passes(model, basis, y, omegas, count)
             except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
                 continue
-            passes += again.passes
             if again.settled and again.equations.count == first.equations.count and \
                     again.chi2 < run.chi2 and \
                     float(again.fit.resid2 @ w2) <= float(run.fit.resid2 @ w2) + 1.0:
@@ -772,7 +782,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     forced = forced_response_test(basis, y, run.fit, run.theta, run.covariance)
     return FrequencyStageResult(run.theta, run.covariance, run.chi2,
                                 max(run.equations.count - 2, 0), run.fit, run.equations, started,
-                                passes, run.omega_model, *forced, run.settled)
+                                count.n, run.omega_model, *forced, run.settled)
 
 
 def identify_frequency(window, config) -> Estimate:
@@ -837,7 +847,7 @@ def identify_frequency(window, config) -> Estimate:
                  f"equations alone ({WEAK})")
     elif not res.settled:
         est.flag(WARN, f"the frequencies did not settle: after {res.passes} "
-                 f"variable-projection passes (all starts) the last still moved them by "
+                 f"variable-projection passes in all the last still moved them by "
                  f"{q['frequency_last_step_sd']:.3g} SD, so they and their SDs are not the "
                  f"optimum's ({WEAK})")
     # the SDs have a rounding floor (SD_FLOOR), so both tests hold on noise-free data too
