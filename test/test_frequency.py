@@ -267,7 +267,7 @@ def test_restart_candidates_put_a_wrong_frequency_back() -> None:
         fit = replace(res.fit, omegas=omegas, covariance=cov)
         eqs = PayloadEquations.build(model, omegas, fit.sd, fit.kappa)
         theta, cov_t, chi2 = eqs.solve()
-        run = frequency._Run(fit, eqs, theta, cov_t, chi2, model.frequencies(theta), 2, True)
+        run = frequency._Run(fit, eqs, theta, cov_t, chi2, model.frequencies(theta), True)
         candidates = _restart_candidates(model, run)
         assert {j for j, _ in candidates} == {1, 2}
         err = {j: min(abs(w / truth[j] - 1) for k, w in candidates if k == j) for j in (1, 2)}
