@@ -1,6 +1,6 @@
 # The paper's scenario (Table 1, Section 4.1) with every state measured: joint encoder and gyro,
 # and modal pick-offs of both assumed modes. ROS 2 params-file format: both nodes read the
-# shared "/**" section; node-specific sections follow.
+# shared "/**" section (see the end for node-specific sections).
 #
 # Channels (sensors.*): name | kind | quantity | unit | topic / JointState entry / field
 #   theta      | encoder            | joint angle theta       | rad   | joint_states / joint_1 / position
@@ -28,12 +28,14 @@
       kinds: [encoder, modal_displacement, modal_displacement, gyro, modal_velocity, modal_velocity]
       positions: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       modes: [0, 1, 2, 0, 1, 2]
-simulator:
-  ros__parameters:
-    payload:
-      mass: 100.0                  # m_e [kg]
-    # more simulator parameters: see `ros2 param describe /simulator ...`
-identifier:
-  ros__parameters:
-    identification:
-      method: paper
+# Node-specific parameters (a simulator's payload.*, an identifier's identification.*) go in
+# sections keyed "/**/simulator" and "/**/identifier" (these nodes in any namespace; a plain
+# "identifier:" key matches /identifier only). rcl applies such a section after "/**", so it
+# also beats a plain `-p name:=value` on the command line; these files leave every
+# node-specific parameter at its default (payload.mass 100.0 kg, identification.method paper)
+# so that `-p identification.method:=ml` or `-p payload.mass:=150.0` takes effect:
+#
+# /**/identifier:
+#   ros__parameters:
+#     identification:
+#       method: paper

@@ -26,7 +26,14 @@
       kinds: [encoder, gyro, strain, strain, strain]
       positions: [0.0, 0.0, 0.1, 0.4, 0.7]
       modes: [0, 0, 0, 0, 0]
-identifier:
-  ros__parameters:
-    identification:
-      method: paper
+# Node-specific parameters (a simulator's payload.*, an identifier's identification.*) go in
+# sections keyed "/**/simulator" and "/**/identifier" (these nodes in any namespace; a plain
+# "identifier:" key matches /identifier only). rcl applies such a section after "/**", so it
+# also beats a plain `-p name:=value` on the command line; these files leave every
+# node-specific parameter at its default (payload.mass 100.0 kg, identification.method paper)
+# so that `-p identification.method:=ml` or `-p payload.mass:=150.0` takes effect:
+#
+# /**/identifier:
+#   ros__parameters:
+#     identification:
+#       method: paper

@@ -1,25 +1,65 @@
-"""ROS 2 params files (``node: ros__parameters: ...``) read without ROS.
+"""ROS 2 params files (``node: ros__parameters: ...``) and ``-p`` overrides, read without ROS,
+with rcl's rules (rcl_yaml_param_parser and rclpy's ``Node.get_parameters``, ROS 2 Humble).
 
 The same files in ``msg_configs/`` configure the rclpy nodes (``--params-file``), the built-in DDS
-runtime, offline replay and ``payload-id identify``. YAML is loaded with ``yaml.safe_load`` only.
+runtime, offline replay and ``payload-id identify``; all of them resolve parameters here, so a
+file means the same everywhere:
+
+- **One store, in command-line order.** ``--params-file`` and ``-p`` write into one ordered list
+  of node-name entries. An entry is created where its name first appears; a later write to the
+  same name (the same string) updates it in place. ``-p name:=value`` writes to the entry
+  ``/**``, ``-p node:name:=value`` to the entry ``node``.
+- **Node names.** Nested keys above ``ros__parameters`` are joined with ``/``
+  (``arm1: {identifier: ...}`` is the entry ``arm1/identifier``).
+- **Matching.** An entry applies to a node when its name, with a leading ``/``, matches the
+  node's fully qualified name with ``/*`` read as one namespace or name token and ``/**`` as
+  any number of them: ``/**`` matches every node, ``/**/identifier`` an ``identifier`` in any
+  namespace, while ``identifier`` matches ``/identifier`` only (not ``/arm1/identifier``).
+- **Precedence.** The matching entries are applied in the order they were created, so a later
+  entry wins: a node section of a params file beats a plain ``-p`` (the ``/**`` entry), whatever
+  their order on the command line. ``-p node:name:=value`` beats the file when the entry
+  ``node`` is new, i.e. after the file's sections (rclcpp issue 953 describes this rule).
+- **Values.** An unquoted scalar is a bool (``true``/``yes``/``on``/``y`` ... in rcl's
+  spellings), else an integer if C ``strtoll(s, 0)`` reads all of it (``010`` is 8, ``0x10``
+  16), else a double if ``strtod`` reads all of it (``1e-3``, ``inf``, ``.nan``), else a string;
+  a quoted scalar is a string. Arrays hold one type; aliases are refused.
 """
 from __future__ import annotations
 
-import fnmatch
+import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from payload_id.nodes.params import flatten
-
 #: The shipped params files (installed to share/payload_id/msg_configs by colcon).
 MSG_CONFIGS_DIR = Path(__file__).resolve().parent.parent / "msg_configs"
+#: rcl's key of a node's parameters in a params file
+PARAMS_KEY = "ros__parameters"
 
 
 class ConfigError(ValueError):
     """A params file that cannot be used; the message names the file and the problem."""
+
+
+def _installed_msg_configs(module_file: str = __file__) -> list[Path]:
+    """share/payload_id/msg_configs of the installation: the colcon install space (found by
+    ament_index on a sourced ROS 2 system; else relative to this file, whose install path is
+    <prefix>/lib/pythonX.Y/site-packages/payload_id/config.py) and pip's data_files prefix."""
+    out = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        out.append(Path(get_package_share_directory("payload_id")) / "msg_configs")
+    except Exception:  # noqa: BLE001 - not a ROS 2 installation, or the package is not indexed
+        pass
+    here = Path(module_file).resolve()
+    if len(here.parents) > 4:
+        out.append(here.parents[4] / "share" / "payload_id" / "msg_configs")
+    out.append(Path(sys.prefix) / "share" / "payload_id" / "msg_configs")
+    return out
 
 
 def find_msg_config(name: str) -> Path:
@@ -27,67 +67,252 @@ def find_msg_config(name: str) -> Path:
     path = Path(name)
     if path.exists():
         return path
-    # the source tree, then the install prefix (colcon/pip data_files: share/payload_id/msg_configs)
-    share = Path(sys.prefix) / "share" / "payload_id" / "msg_configs"
-    candidates = [d / n for d in (MSG_CONFIGS_DIR, share) for n in (name, f"{name}.yaml")]
-    for cand in candidates:
-        if cand.exists():
-            return cand
-    raise ConfigError(f"params file {name!r} not found (looked in {MSG_CONFIGS_DIR})")
+    dirs = [MSG_CONFIGS_DIR, *_installed_msg_configs()]
+    for d in dirs:
+        for cand in (d / name, d / f"{name}.yaml"):
+            if cand.exists():
+                return cand
+    raise ConfigError(f"params file {name!r} not found (looked in "
+                      + ", ".join(str(d) for d in dict.fromkeys(dirs)) + ")")
 
 
-def _node_patterns(node_name: str, namespace: str) -> list[str]:
-    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    fq = f"{ns}/{node_name}"
-    return [fq, fq.lstrip("/"), node_name]
+# --- rcl's value typing ---------------------------------------------------------------------
+_BOOL_TRUE = ("Y", "y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON")
+_BOOL_FALSE = ("N", "n", "no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF")
+_YAML_SPECIAL_FLOAT = {f"{sign}.{word}": -math.inf if sign == "-" else math.inf
+                       for sign in ("", "+", "-") for word in ("inf", "Inf", "INF")}
+_YAML_SPECIAL_FLOAT.update({f".{word}": math.nan for word in ("nan", "NaN", "NAN")})
+_C_INT = re.compile(r"[+-]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)\Z")
+_C_DEC_FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z")
+_C_HEX_FLOAT = re.compile(r"[+-]?0[xX]([0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)"
+                          r"([pP][+-]?[0-9]+)?\Z")
+_C_INF_NAN = re.compile(r"[+-]?(inf|infinity|nan(\([0-9A-Za-z_]*\))?)\Z", re.IGNORECASE)
+
+
+def rcl_scalar(text: str, quoted: bool = False) -> bool | int | float | str:
+    """A params-file or ``-p`` scalar typed as rcl types it (``get_value`` in
+    rcl_yaml_param_parser): quoted -> string; else bool, int64 (all of it read by
+    ``strtoll(text, 0)``, in range), double (all of it read by ``strtod``, no overflow), or
+    the string itself."""
+    if quoted:
+        return text
+    if text in _BOOL_TRUE:
+        return True
+    if text in _BOOL_FALSE:
+        return False
+    if _C_INT.match(text):
+        body = text.lstrip("+-")
+        sign = -1 if text.startswith("-") else 1
+        base = 16 if body[:2] in ("0x", "0X") else 8 if body.startswith("0") and body != "0" \
+            else 10
+        value = sign * int(body, base)
+        if -2**63 <= value < 2**63:
+            return value
+    if text in _YAML_SPECIAL_FLOAT:
+        return _YAML_SPECIAL_FLOAT[text]
+    if _C_INF_NAN.match(text):
+        return float(text.split("(")[0])
+    if _C_DEC_FLOAT.match(text):
+        value = float(text)
+    elif _C_HEX_FLOAT.match(text):
+        value = float.fromhex(text if "p" in text.lower() else text + "p0")
+    else:
+        return text
+    # strtod sets ERANGE on overflow and on underflow (below the smallest normal double): rcl
+    # keeps the text as a string then
+    mantissa = re.split(r"[pP]" if _C_HEX_FLOAT.match(text) else r"[eE]", text)[0]
+    nonzero = re.search(r"[1-9a-fA-F]" if _C_HEX_FLOAT.match(text) else r"[1-9]",
+                        mantissa.lstrip("+-").removeprefix("0x").removeprefix("0X"))
+    if math.isinf(value) or (nonzero and abs(value) < sys.float_info.min):
+        return text
+    return value
+
+
+class ParameterValueError(ValueError):
+    """A parameter value rcl would refuse; the message says which and why."""
+
+
+def rcl_value(node: yaml.Node, where: str) -> Any:
+    """The value of a composed YAML node: a scalar (:func:`rcl_scalar`) or a list of scalars of
+    one type (rcl's arrays: bool, int64, double or string)."""
+    if isinstance(node, yaml.ScalarNode):
+        quoted = node.style in ("'", '"')
+        if not quoted and node.value == "":
+            raise ParameterValueError(f"{where}: no value (rcl refuses an empty value; write "
+                                      "'' for an empty string)")
+        return rcl_scalar(node.value, quoted)
+    if isinstance(node, yaml.SequenceNode):
+        items = []
+        for item in node.value:
+            if not isinstance(item, yaml.ScalarNode):
+                raise ParameterValueError(f"{where}: arrays hold scalars only (bool, int, "
+                                          "float or string), not nested arrays or mappings")
+            items.append(rcl_value(item, where))
+        kinds = {type(v) for v in items}
+        if len(kinds) > 1:
+            raise ParameterValueError(
+                f"{where}: arrays must hold values of one type (bool, int, float or string), "
+                f"got {sorted(k.__name__ for k in kinds)} (rcl: a float array needs a decimal "
+                "point in every element)")
+        return items
+    raise ParameterValueError(f"{where}: a parameter value cannot be a mapping")
+
+
+def compose_yaml(text: str, where: str) -> yaml.Node | None:
+    """The YAML node tree of ``text`` (duplicate keys kept, as rcl's event parser keeps them);
+    aliases are refused as rcl refuses them."""
+    try:
+        if any(isinstance(ev, yaml.AliasEvent) for ev in yaml.parse(text, Loader=yaml.SafeLoader)):
+            raise ParameterValueError(f"{where}: YAML aliases (*name) are not supported by rcl")
+        return yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        raise ParameterValueError(f"{where}: not valid YAML ({exc})") from exc
+
+
+# --- rcl's parameter store and rclpy's node matching ------------------------------------------
+_NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def fully_qualified_name(node_name: str, namespace: str = "") -> str:
+    """``/ns/node`` (``/node`` in the root namespace)."""
+    ns = namespace.strip("/")
+    return f"/{ns}/{node_name}" if ns else f"/{node_name}"
+
+
+def node_name_matches(entry: str, fqn: str) -> bool:
+    """Whether the store entry ``entry`` applies to the node ``fqn`` (rclpy: a leading ``/``
+    added, ``/*`` replaced by one ``(/token)``, a full regular-expression match)."""
+    name = entry if entry.startswith("/") else "/" + entry
+    try:  # entry names are validated tokens, '/' and '*': nothing else to escape
+        return re.fullmatch(name.replace("/*", r"(/\w+)"), fqn, flags=re.ASCII) is not None
+    except re.error:
+        return False
+
+
+def _check_entry_name(name: str, where: str) -> None:
+    """rcl's ``_validate_name``: namespace tokens and the node name are ROS names, or the
+    wildcards ``*`` / ``**``."""
+    if name in ("/**", "/*"):
+        return
+    tokens = name[1:].split("/") if name.startswith("/") else name.split("/")
+    for k, token in enumerate(tokens):
+        if token == "":
+            raise ConfigError(f"{where}: node name {name!r} has an empty token (repeated or "
+                              "trailing '/')")
+        if token in ("*", "**") or _NAME_TOKEN.match(token):
+            continue
+        what = "node name" if k == len(tokens) - 1 else "namespace token"
+        raise ConfigError(f"{where}: invalid {what} {token!r} in {name!r} (letters, digits "
+                          "and '_', not starting with a digit; or the wildcards * and **)")
+
+
+class ParameterStore:
+    """rcl's ``rcl_params_t``: node-name entries in creation order, each {dotted name: value}.
+
+    :meth:`read_file` (``--params-file``) and :meth:`set` (``-p``) write into it in command-line
+    order; :meth:`for_node` gives what one node gets, as rclpy's ``Node.get_parameters``."""
+
+    def __init__(self) -> None:
+        self.entries: dict[str, dict[str, Any]] = {}
+
+    def set(self, entry: str, name: str, value: Any) -> None:
+        self.entries.setdefault(entry, {})[name] = value
+
+    def read_file(self, path: str | Path) -> None:
+        """Add a params file's entries (rcl's ``rcl_parse_yaml_file``); :class:`ConfigError`
+        names the file and what is wrong."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read params file {path}: {exc}") from exc
+        try:
+            root = compose_yaml(text, f"params file {path}")
+        except ParameterValueError as exc:
+            raise ConfigError(str(exc)) from exc
+        if root is None:
+            return
+        if not isinstance(root, yaml.MappingNode):
+            raise ConfigError(f"params file {path}: expected a mapping of node names at the "
+                              "top level")
+        self._node_level(root, "", path)
+
+    def _node_level(self, node: yaml.MappingNode, prefix: str, path: Path) -> None:
+        for key_node, body in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.value == "":
+                raise ConfigError(f"params file {path}, line {key_node.start_mark.line + 1}: "
+                                  "expected a node name")
+            key = key_node.value
+            line = key_node.start_mark.line + 1
+            if key == PARAMS_KEY:
+                if not prefix:
+                    raise ConfigError(f"params file {path}, line {line}: no node name before "
+                                      f"{PARAMS_KEY}")
+                _check_entry_name(prefix, f"params file {path}, line {line}")
+                entry = self.entries.setdefault(prefix, {})
+                if isinstance(body, yaml.ScalarNode) and body.value in ("", "~", "null") \
+                        and body.style is None:
+                    continue  # an empty section
+                if not isinstance(body, yaml.MappingNode):
+                    raise ConfigError(f"params file {path}: {prefix}.{PARAMS_KEY} (line {line}) "
+                                      "must be a mapping of parameter names")
+                self._param_level(body, "", entry, path, prefix)
+                continue
+            name = key if not prefix else prefix + key if prefix.endswith("/") \
+                else f"{prefix}/{key}"
+            if not isinstance(body, yaml.MappingNode):
+                raise ConfigError(f"params file {path}, line {line}: entry {name!r} has no "
+                                  f"{PARAMS_KEY!r} mapping (a value before {PARAMS_KEY})")
+            self._node_level(body, name, path)
+
+    def _param_level(self, node: yaml.MappingNode, prefix: str, entry: dict[str, Any],
+                     path: Path, node_name: str) -> None:
+        for key_node, body in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.value == "":
+                raise ConfigError(f"params file {path}, line {key_node.start_mark.line + 1}: "
+                                  "expected a parameter name")
+            name = f"{prefix}.{key_node.value}" if prefix else key_node.value
+            if isinstance(body, yaml.MappingNode):
+                self._param_level(body, name, entry, path, node_name)
+                continue
+            where = f"params file {path}, line {key_node.start_mark.line + 1}, {node_name}: {name}"
+            try:
+                entry[name] = rcl_value(body, where)
+            except ParameterValueError as exc:
+                raise ConfigError(str(exc)) from exc
+
+    def for_node(self, node_name: str, namespace: str = "") -> dict[str, Any]:
+        """The flat parameters of the node ``namespace/node_name``: every matching entry's, in
+        creation order, later ones overriding earlier ones."""
+        fqn = fully_qualified_name(node_name, namespace)
+        out: dict[str, Any] = {}
+        for entry, params in self.entries.items():
+            if node_name_matches(entry, fqn):
+                out.update(params)
+        return out
+
+    def has_node_entry(self, node_name: str, namespace: str = "") -> bool:
+        """Whether an entry other than the catch-all ``/**`` applies to the node."""
+        fqn = fully_qualified_name(node_name, namespace)
+        return any(e not in ("/**", "**") and node_name_matches(e, fqn) for e in self.entries)
 
 
 def load_params_file(path: str | Path, node_name: str, namespace: str = "") -> dict[str, Any]:
-    """Flat dotted parameters for ``node_name`` from a ROS 2 params file.
-
-    Entries whose key matches the node (``/**``, ``/ns/*``, ``node_name``, ``/ns/node_name``) are
-    merged in file order, as rcl does. Raises :class:`ConfigError` on unreadable or malformed files.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read params file {path}: {exc}") from exc
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"params file {path} is not valid YAML: {exc}") from exc
-    if not isinstance(doc, dict):
-        raise ConfigError(f"params file {path}: expected a mapping of node names at the top level")
-    fq_names = _node_patterns(node_name, namespace)
-    out: dict[str, Any] = {}
-    for key, body in doc.items():
-        key = str(key)
-        if not any(fnmatch.fnmatchcase(name, key.replace("/**", "*") if key != "/**" else "*")
-                   or fnmatch.fnmatchcase(name, key) for name in fq_names):
-            continue
-        if not isinstance(body, dict) or "ros__parameters" not in body:
-            raise ConfigError(f"params file {path}: entry {key!r} has no 'ros__parameters' mapping")
-        params = body["ros__parameters"]
-        if params is None:
-            continue
-        if not isinstance(params, dict):
-            raise ConfigError(f"params file {path}: {key}.ros__parameters must be a mapping")
-        out.update(flatten(params))
-    return out
+    """Flat dotted parameters of the node ``namespace/node_name`` from one ROS 2 params file
+    (:class:`ParameterStore`). Raises :class:`ConfigError` on unreadable or malformed files."""
+    store = ParameterStore()
+    store.read_file(path)
+    return store.for_node(node_name, namespace)
 
 
 def has_section(path: str | Path, node_name: str, namespace: str = "") -> bool:
-    """True if the params file has an entry for ``node_name`` itself (not only ``/**``)."""
+    """True if the params file has an entry for the node itself (not only ``/**``)."""
+    store = ParameterStore()
     try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
+        store.read_file(path)
+    except ConfigError:
         return False
-    if not isinstance(doc, dict):
-        return False
-    names = _node_patterns(node_name, namespace)
-    return any(str(k) not in ("/**", "**", "*", "/*") and
-               any(fnmatch.fnmatchcase(n, str(k)) for n in names) for k in doc)
+    return store.has_node_entry(node_name, namespace)
 
 
 def check_sensor_consistency(simulator: dict[str, Any], identifier: dict[str, Any]) -> None:

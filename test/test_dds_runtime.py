@@ -967,11 +967,13 @@ def test_loopback_config_content():
 
 def test_args_split_app_and_ros(tmp_path):
     params = tmp_path / "p.yaml"
+    # "sim" is the entry of /sim only (rcl): the node /arm/sim gets "arm: sim:"
     params.write_text("/**:\n  ros__parameters:\n    period_s: 0.002\n    name: file\n"
-                      "sim:\n  ros__parameters:\n    steps: 5\n")
-    argv = ["--steps", "3", "--ros-args", "-r", "__node:=sim", "-r", "__ns:=arm/",
+                      "sim:\n  ros__parameters:\n    steps: 5\n"
+                      "arm:\n  sim:\n    ros__parameters:\n      depth: 2\n")
+    argv = ["--steps", "3", "--ros-args", "-r", "__node:=sim", "-r", "__ns:=/arm",
             "--params-file", str(params), "-p", "period_s:=0.001", "-p", "flag:=true",
-            "-p", "gains:=[1, 2.5]", "-p", "label:=hello", "-p", "n:=7", "-p", "empty:=",
+            "-p", "gains:=[1.0, 2.5]", "-p", "label:=hello", "-p", "n:=7", "-p", "empty:=''",
             "-r", "joint_states:=/robot/joints", "-r", "other:joint_states:=/x",
             "--log-level", "DEBUG", "--", "tail"]
     parsed = parse_ros_args(argv)
@@ -983,7 +985,7 @@ def test_args_split_app_and_ros(tmp_path):
                                            ("joint_states", "/x"))
     assert parsed.log_level == "debug"
     values = parsed.parameters("sim", "/arm")
-    assert values == {"period_s": 0.001, "name": "file", "steps": 5, "flag": True,
+    assert values == {"period_s": 0.001, "name": "file", "depth": 2, "flag": True,
                       "gains": [1.0, 2.5], "label": "hello", "n": 7, "empty": ""}
     assert type(values["n"]) is int and type(values["period_s"]) is float
     assert isinstance(parsed.parameter_sources[0], ParamsFile)
@@ -1027,7 +1029,11 @@ def test_from_args_builds_the_runtime(dds_env):
     (["--ros-args", "--bogus"], "unknown ROS argument '--bogus'"),
     (["--ros-args", "-p"], "-p needs a value"),
     (["--ros-args", "-p", "novalue"], "expected 'name:=value'"),
-    (["--ros-args", "-p", "x:=~"], "cannot be null"),
+    (["--ros-args", "-p", "x:="], "no value"),
+    (["--ros-args", "-p", "x:=[1, 2.5]"], "one type"),
+    (["--ros-args", "-r", "__ns:=arm"], "fully qualified"),
+    (["--ros-args", "-r", "__ns:=/arm/"], "fully qualified"),
+    (["--ros-args", "-p", "x:=[1, *a]"], "aliases"),
     (["--ros-args", "-p", "x:={a: 1}"], "cannot be a mapping"),
     (["--ros-args", "-p", "x:=[1, a]"], "one type"),
     (["--ros-args", "-p", "x:=[1"], "not valid YAML"),

@@ -504,8 +504,8 @@ def test_simulator_and_identifier_sensor_sets_that_differ_refuse_to_start(tmp_pa
     params = tmp_path / "mismatch.yaml"
     params.write_text(
         "/**:\n  ros__parameters:\n    sample_rate: 1000.0\n"
-        "simulator:\n  ros__parameters:\n    linear: true\n"
-        "identifier:\n  ros__parameters:\n    sensors:\n"
+        "/**/simulator:\n  ros__parameters:\n    linear: true\n"
+        "/**/identifier:\n  ros__parameters:\n    sensors:\n"
         "      names: [theta, theta_dot, strain_1]\n      kinds: [encoder, gyro, strain]\n"
         "      positions: [0.0, 0.0, 0.1]\n      modes: [0, 0, 0]\n")
     for role in ("simulator", "identifier"):

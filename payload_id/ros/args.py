@@ -6,11 +6,13 @@ The built-in DDS runtime accepts the same command lines as an rclpy node::
         --params-file msg_configs/paper.yaml -r joint_states:=/robot/joints --log-level debug
 
 Supported inside ``--ros-args`` (until ``--`` or the end): ``-r/--remap [node:]from:=to``
-(including ``__node``/``__name`` and ``__ns``), ``-p/--param [node:]name:=value`` (value typed by
-YAML, as rcl does), ``--params-file FILE``, ``--log-level [logger:=]LEVEL``, ``-e/--enclave E``;
+(including ``__node``/``__name`` and ``__ns``, which must be absolute as rcl requires),
+``-p/--param [node:]name:=value`` (value typed as rcl types it), ``--params-file FILE``, ``--log-level [logger:=]LEVEL``, ``-e/--enclave E``;
 the rcl logging switches (``--enable-rosout-logs`` ...) and ``--log-config-file F`` are accepted
 and ignored. Anything else inside ``--ros-args`` is an error, as in rcl. Everything outside
-``--ros-args`` sections is returned, in order, as the executable's own arguments.
+``--ros-args`` sections is returned, in order, as the executable's own arguments. Parameters are
+resolved with rcl's rules (:mod:`payload_id.config`): in particular a node section of a params
+file beats a plain ``-p name:=value`` whatever their order.
 """
 from __future__ import annotations
 
@@ -18,8 +20,6 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
-
-import yaml
 
 LOG_LEVELS = ("debug", "info", "warn", "error", "fatal", "unset")
 
@@ -47,7 +47,7 @@ class Remap:
 
 @dataclass(frozen=True)
 class ParamOverride:
-    """One ``-p [node:]name:=value`` override, value already YAML-typed."""
+    """One ``-p [node:]name:=value`` override, value already typed (rcl's rules)."""
 
     name: str
     value: Any
@@ -65,8 +65,9 @@ class ParamsFile:
 class RosArgs:
     """The parsed command line.
 
-    ``parameter_sources`` keeps ``--params-file`` and ``-p`` in command-line order: later ones
-    override earlier ones (rcl merges them in order). Use :meth:`node_name`,
+    ``parameter_sources`` keeps ``--params-file`` and ``-p`` in command-line order, the order in
+    which rcl fills its parameter store (:class:`payload_id.config.ParameterStore`). Use
+    :meth:`node_name`,
     :meth:`namespace`, :meth:`remap_rules` and :meth:`parameters` to get what applies to one node.
     """
 
@@ -103,17 +104,23 @@ class RosArgs:
                      if r.source not in ("__node", "__name", "__ns")
                      and (r.node is None or r.node in node_names))
 
-    def parameters(self, node_name: str, namespace: str = "") -> dict[str, Any]:
-        """Flat parameter overrides for one node: params files then ``-p``, in command order."""
-        from payload_id.config import load_params_file
+    def parameter_store(self):
+        """The params files and ``-p`` overrides in one
+        :class:`payload_id.config.ParameterStore`, filled in command-line order as rcl fills
+        it (``-p name:=value`` into the entry ``/**``, ``-p node:name:=value`` into ``node``)."""
+        from payload_id.config import ParameterStore
 
-        out: dict[str, Any] = {}
+        store = ParameterStore()
         for source in self.parameter_sources:
             if isinstance(source, ParamsFile):
-                out.update(load_params_file(source.path, node_name, namespace))
-            elif source.node in (None, node_name):
-                out[source.name] = source.value
-        return out
+                store.read_file(source.path)
+            else:
+                store.set(source.node or "/**", source.name, source.value)
+        return store
+
+    def parameters(self, node_name: str, namespace: str = "") -> dict[str, Any]:
+        """Flat parameters of the node ``namespace/node_name``, as rclpy's node gets them."""
+        return self.parameter_store().for_node(node_name, namespace)
 
 
 def normalize_namespace(ns: str) -> str:
@@ -147,25 +154,19 @@ def _split_assignment(text: str, flag: str) -> tuple[str | None, str, str]:
 
 
 def _parse_value(name: str, text: str) -> Any:
+    """A ``-p`` value as rcl reads it (``rcl_parse_yaml_value``: a YAML scalar or array,
+    typed by :func:`payload_id.config.rcl_value`; an empty value is refused)."""
+    from payload_id.config import ParameterValueError, compose_yaml, rcl_value
+
+    where = f"-p {name}:={text!r}"
     if text == "":
-        return ""
+        raise RosArgsError(f"{where}: no value (rcl refuses an empty value; write {name}:=\"''\" "
+                           "for an empty string)")
     try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RosArgsError(f"-p {name}:={text!r}: value is not valid YAML ({exc})") from exc
-    if value is None:
-        raise RosArgsError(f"-p {name}:={text!r}: a parameter value cannot be null")
-    if isinstance(value, dict):
-        raise RosArgsError(f"-p {name}:={text!r}: a parameter value cannot be a mapping")
-    if isinstance(value, list):
-        kinds = {type(v) for v in value}
-        if kinds == {int, float}:
-            value = [float(v) for v in value]
-        elif len(kinds) > 1 or any(isinstance(v, (list, dict)) or v is None for v in value):
-            raise RosArgsError(
-                f"-p {name}:={text!r}: arrays must hold values of one type (bool, int, float "
-                f"or string)")
-    return value
+        node = compose_yaml(text, where)
+        return rcl_value(node, where)
+    except ParameterValueError as exc:
+        raise RosArgsError(str(exc)) from exc
 
 
 def parse_ros_args(argv: Sequence[str]) -> RosArgs:
@@ -206,6 +207,9 @@ def parse_ros_args(argv: Sequence[str]) -> RosArgs:
                 if not _NAME_TOKEN.match(target):
                     raise RosArgsError(f"{arg} {text!r}: invalid node name {target!r}")
             elif source == "__ns":
+                if not target.startswith("/") or (target != "/" and target.endswith("/")):
+                    raise RosArgsError(f"{arg} {text!r}: the namespace must be fully qualified "
+                                       f"(start with '/', no trailing '/'), as rcl requires")
                 target = normalize_namespace(target) or "/"
             remaps.append(Remap(source, target, node))
         elif arg in ("-p", "--param"):
