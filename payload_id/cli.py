@@ -77,6 +77,27 @@ def save_data(path: str | Path, t: np.ndarray, tau: np.ndarray, channels: dict[s
         raise SystemExit(f"error: {path}: expected a .npz or .csv file name")
 
 
+def output_problem(path: str | Path | None, suffixes: tuple[str, ...] = ()) -> str | None:
+    """Why an output file cannot be written, checked before any work is done (so that no
+    result is computed only to be lost): its directory is missing or not writable, it is a
+    directory, or its suffix is not one of ``suffixes``. ``None`` when it can be written."""
+    if path is None:
+        return None
+    import os
+
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if suffixes and p.suffix not in suffixes:
+        return f"{p}: expected a {' or '.join(suffixes)} file name"
+    if p.is_dir():
+        return f"{p} is a directory, not a file name"
+    if not parent.is_dir():
+        return f"cannot write {p}: directory {parent} does not exist"
+    if not os.access(parent, os.W_OK):
+        return f"cannot write {p}: directory {parent} is not writable"
+    return None
+
+
 def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
     def pm(v: float, sd: float) -> str:
         return f"{v:10.4f} +- {sd:.3g}" if np.isfinite(v) else "       n/a"
@@ -102,6 +123,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from payload_id.nodes.params import ParameterError
 
     overrides = {"identification.method": args.method} if args.method else {}
+    problem = output_problem(args.json)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     try:
         cfg = load_identifier_config(args.params_file, overrides=overrides)
     except (ConfigError, ParameterError) as exc:
@@ -117,7 +142,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
         return 2
     print(_format_estimate(est))
     if args.json:
-        Path(args.json).write_text(json.dumps(est.to_dict(), indent=2))
+        try:
+            Path(args.json).write_text(json.dumps(est.to_dict(), indent=2))
+        except OSError as exc:
+            print(f"error: cannot write {args.json}: {exc}", file=sys.stderr)
+            return 1
         print(f"wrote {args.json}")
     return 0 if est.status != "ERROR" else 1
 
@@ -125,19 +154,28 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from payload_id.config import find_msg_config, load_params_file, plant_from_params
     from payload_id.config import PLANT_PARAMETERS, PAYLOAD_PARAMETERS, SENSOR_PARAMETERS
-    from payload_id.config import sensors_from_params
+    from payload_id.config import ConfigError, sensors_from_params
     from payload_id.model import ManipulatorModel
-    from payload_id.nodes.params import resolve
+    from payload_id.nodes.params import ParameterError, resolve
     from payload_id.simulation import PaperBurst, add_noise, simulate
 
-    raw = load_params_file(find_msg_config(args.params_file), "simulator")
-    specs = PLANT_PARAMETERS + PAYLOAD_PARAMETERS + SENSOR_PARAMETERS
-    params = resolve(specs, {k: v for k, v in raw.items() if k in {s.name for s in specs}})
-    plant = plant_from_params(params)
-    if args.mass is not None or args.inertia is not None:
-        plant = plant.with_payload(args.mass if args.mass is not None else plant.payload_mass,
-                                   args.inertia if args.inertia is not None else plant.payload_inertia)
-    sensors = sensors_from_params(params, plant)
+    problem = output_problem(args.out, (".npz", ".csv"))
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        raw = load_params_file(find_msg_config(args.params_file), "simulator")
+        specs = PLANT_PARAMETERS + PAYLOAD_PARAMETERS + SENSOR_PARAMETERS
+        params = resolve(specs, {k: v for k, v in raw.items() if k in {s.name for s in specs}})
+        plant = plant_from_params(params)
+        if args.mass is not None or args.inertia is not None:
+            plant = plant.with_payload(
+                args.mass if args.mass is not None else plant.payload_mass,
+                args.inertia if args.inertia is not None else plant.payload_inertia)
+        sensors = sensors_from_params(params, plant)
+    except (ConfigError, ParameterError, ValueError) as exc:  # incl. range and sensor errors
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     r = simulate(ManipulatorModel(plant), sensors, PaperBurst(), args.duration, args.dt,
                  linear=not args.nonlinear)
     y, _ = add_noise(r.y, args.noise, args.seed)

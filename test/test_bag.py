@@ -697,6 +697,46 @@ def test_rosbag2_message_compression_is_read(tmp_path: Path) -> None:
             writer.write(conn, i, raw)
     _reader, got = read_all(path)
     assert [m.cdr for m in got] == raws
+    # one message's zstd frame damaged: that message is skipped, named, and counted as lost;
+    # the others are read (it had raised out of the iteration and lost them all)
+    data = bytearray(mcap_file(path).read_bytes())
+    frames = [i for i in range(len(data)) if data[i:i + 4] == b"\x28\xb5\x2f\xfd"]
+    assert len(frames) == 20
+    data[frames[7]:frames[7] + 4] = b"XXXX"
+    mcap_file(path).write_bytes(bytes(data))
+    reader = open_bag(path)
+    with pytest.warns(BagWarning, match=r"1 message\(s\) could not be decompressed.*"
+                                        r"/joint_states, log time 7 ns"):
+        got = list(reader.messages())
+    assert [m.cdr for m in got] == raws[:7] + raws[8:]
+    assert reader.report.lost_messages == 1
+
+
+def test_a_topic_not_stored_as_cdr_is_named(tmp_path: Path) -> None:
+    """rosbag2 bags of ROS 2 messages are CDR; a channel in another encoding is reported
+    (its bytes would otherwise be decoded as CDR: garbage or an opaque error)."""
+    path = tmp_path / "json"
+    with BagWriter(path) as bag:
+        bag.add_topic("joint_states", "sensor_msgs/msg/JointState")
+        bag.write_message("joint_states", 1, joint_state(1))
+    meta = (path / "metadata.yaml").read_text()
+    assert meta.count("serialization_format: cdr") == 1
+    (path / "metadata.yaml").write_text(meta.replace("serialization_format: cdr",
+                                                     "serialization_format: json"))
+    with pytest.warns(BagWarning, match=r"topic /joint_states is stored as 'json', not CDR"):
+        reader = open_bag(path)
+    assert reader.topics["/joint_states"].serialization_format == "json"
+
+
+def test_storage_files_metadata_does_not_list_are_named(tmp_path: Path) -> None:
+    path = tmp_path / "bag"
+    with BagWriter(path) as bag:
+        bag.add_topic("joint_states", "sensor_msgs/msg/JointState")
+        bag.write_message("joint_states", 1, joint_state(1))
+    shutil.copy(mcap_file(path), path / "stray.mcap")
+    with pytest.warns(BagWarning, match=r"does not list: stray.mcap; not read"):
+        _reader, got = read_all(path)
+    assert len(got) == 1
 
 
 # -- a writer killed with SIGKILL -------------------------------------------------------------

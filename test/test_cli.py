@@ -52,3 +52,22 @@ def test_identify_flags_noise_free_zero_torque_as_error(tmp_path):
     np.savez(data, **z)
     r = run("identify", str(data))
     assert r.returncode == 1 and "no excitation" in r.stdout
+
+
+def test_bad_inputs_and_outputs_are_errors_before_any_work(tmp_path):
+    """A params file that is missing or out of range, or an output that cannot be written, is
+    an `error:` line with status 2 (simulate had raised a traceback; identify had computed the
+    estimate and then lost it in a traceback)."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    plant:\n      density: -3.0\n")
+    for args, text in (
+            (["simulate", str(tmp_path / "r.npz"), "--params-file", str(bad)], "plant.density"),
+            (["simulate", str(tmp_path / "r.npz"), "--params-file", "nope.yaml"], "not found"),
+            (["simulate", str(tmp_path / "no" / "r.npz")], "does not exist"),
+            (["simulate", str(tmp_path / "r.txt")], "expected a .npz or .csv"),
+            (["identify", str(tmp_path / "r.npz"), "--json", str(tmp_path / "no" / "e.json")],
+             "does not exist")):
+        r = run(*args)
+        assert r.returncode == 2 and "error: " in r.stderr and text in r.stderr, (args, r.stderr)
+        assert "Traceback" not in r.stderr
+    assert not (tmp_path / "r.npz").exists()

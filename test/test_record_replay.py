@@ -502,3 +502,75 @@ def test_replay_cli_table_and_json(samples: dict, tmp_path: Path,
     assert doc["live"]["equal"] and doc["counters"]["windows"] == 1
     assert cli.main(["replay", str(bag), "--method", "nonsense"]) == 2
     assert "error: parameter" in capsys.readouterr().err
+
+
+def test_a_bag_recorded_across_a_simulator_restart_replays_as_the_live_node_saw_it(
+        samples: dict, tmp_path: Path) -> None:
+    """Two runs, the second stamped from 0 again and recorded after the first: sorting both
+    timelines together interleaved them (every message a duplicate, no window). Each
+    timeline is fed on its own, in the order recorded, as the live node received them."""
+    rows = [(x.topic, x.sample) for x in samples["meas"]]
+    span = rows[-1][1].stamp_ns + 10**9
+    bag = tmp_path / "restart"
+    with BagWriter(bag) as b:
+        for t in ("/joint_states", "/link_states"):
+            b.add_topic(t, JS)
+        for run in (0, 1):
+            for topic, s in rows:
+                b.write("/" + topic, run * span + s.stamp_ns + 3_000_000, _cdr(topic, s))
+    node = IdentifierNode(identifier_params("paper_full_states.yaml"))
+    for _ in range(2):  # the live node: arrival order
+        for topic, s in rows:
+            node.on_state(topic, s)
+    res = replay(bag)
+    assert [w.stamp_ns for w in res.windows] == [1_800_000_000] * 2
+    assert [w.mass for w in res.windows] == [samples["estimate"].mass] * 2
+    assert res.counters["clock_resets"] == node.counters.clock_resets == 1
+    assert res.counters["duplicates"] == 0 and len(res.timelines) == 1
+    assert any("started over 1 time" in n for n in res.notes)
+    assert res.span_s == pytest.approx(2 * (rows[-1][1].stamp_ns - rows[0][1].stamp_ns) * 1e-9)
+
+
+def test_replay_says_where_messages_were_skipped_and_windows_dropped(
+        samples: dict, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A link_states message that cannot be converted (3 positions for 2 names) inside the
+    burst: skipped with the log time of the first such message, and the window it breaks is
+    listed with its stamp and reason (summary and JSON); no window at all exits 1."""
+    meas = samples["meas"]
+    k = next(i for i, x in enumerate(meas)
+             if x.topic == "link_states" and x.sample.stamp_ns >= 10**9)
+    bad = convert.to_message(JS, meas[k].sample, FAMILY)
+    bad.position = np.array([1.0, 2.0, 3.0])
+    broken = dict(samples, meas=meas[:k] + meas[k + 1:])
+    path = write_bag(tmp_path / "bad", broken, results=False,
+                     extra=[("link_states", meas[k].sample.stamp_ns + 3_000_000,
+                             bytes(TS.serialize_cdr(bad, JS)))])
+    res = replay(path)
+    assert res.windows == [] and res.skipped == 1
+    (reason,) = res.skip_first
+    assert res.skip_first[reason] == meas[k].sample.stamp_ns + 3_000_000
+    assert res.dropped and res.dropped[0][1] == "the run was split during a burst"
+    out = tmp_path / "r.json"
+    assert cli.main(["replay", str(path), "--json", str(out)]) == 1
+    cap = capsys.readouterr()
+    assert f"(first at log time {meas[k].sample.stamp_ns + 3_000_000} ns)" in cap.out
+    assert "dropped window at" in cap.out and "split during a burst" in cap.out
+    assert "error: no window identified in the bag" in cap.err
+    doc = json.loads(out.read_text())
+    assert doc["dropped_windows"][0]["reason"] == "the run was split during a burst"
+    # an output file that cannot be written fails before the bag is read
+    assert cli.main(["replay", str(path), "--json", str(tmp_path / "no" / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert "directory" in err and "does not exist" in err
+
+
+def test_messages_pending_at_the_end_count_as_unpaired(samples: dict) -> None:
+    node = IdentifierNode(identifier_params("paper_full_states.yaml"))
+    meas = samples["meas"]
+    last_joint = max(i for i, x in enumerate(meas) if x.topic == "joint_states")
+    for i, x in enumerate(meas):
+        if not (x.topic == "link_states" and x.sample.stamp_ns == meas[last_joint].sample.stamp_ns):
+            node.on_state(x.topic, x.sample)
+    assert node.counters.unpaired == 0
+    node.flush()
+    assert node.counters.unpaired == 1 and node.pairer.pending == 0

@@ -57,6 +57,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from payload_id.nodes.params import ParameterError
     from payload_id.ros.args import RosArgsError, normalize_namespace, parse_ros_args
 
+    from payload_id.cli import output_problem
+
+    problem = output_problem(args.json)
+    if problem:
+        return _error(problem)
     try:
         ns = normalize_namespace(args.namespace or "")
         overrides = (parse_ros_args(["--ros-args", *args.ros_args]).parameters("identifier", ns)
@@ -81,9 +86,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(format_table(result))
         print(format_summary(result), flush=True)
     if args.json:
-        path = result.write_json(args.json)
+        try:
+            path = result.write_json(args.json)
+        except OSError as exc:
+            return _error(f"cannot write {args.json}: {exc}", EXIT_FAILURE)
         if not args.quiet:
             print(f"wrote {path}")
+    if not result.windows:
+        return _error("no window identified in the bag" + (
+            f" ({'; '.join(result.notes)})" if result.notes else
+            " (it holds no window's worth of clean, paired samples)"), EXIT_FAILURE)
     return EXIT_OK
 
 

@@ -646,6 +646,11 @@ class BagReader:
         if missing:
             self.report.problems.append(f"storage files listed in metadata.yaml are missing: "
                                         f"{', '.join(missing)}")
+        unlisted = [m.name for m in mcaps if m not in listed]
+        if unlisted:
+            self.report.problems.append(
+                f"{p} holds .mcap file(s) metadata.yaml does not list: {', '.join(unlisted)}; "
+                "not read (a bag of its own? open that file directly to read it)")
         return present
 
     def _read_metadata(self, meta_path: Path) -> dict[str, Any]:
@@ -744,9 +749,17 @@ class BagReader:
                                 f"says {', '.join(sorted(st.types))}")
             qos = self._parse_qos(tm.get("offered_qos_profiles") or [], name, "metadata.yaml")
             expected = item.get("message_count")
+            fmt = str(tm.get("serialization_format", "cdr"))
             topics[name] = TopicInfo(name, msgtype, st.count, qos or st.qos,
                                      expected if isinstance(expected, int) else None,
-                                     str(tm.get("serialization_format", "cdr")))
+                                     fmt if st.encoding == "cdr" else st.encoding)
+            if fmt != st.encoding and name in stored:
+                problems.append(f"topic {name}: metadata.yaml says serialization format "
+                                f"{fmt!r}, the MCAP channel says {st.encoding!r}")
+        for t in topics.values():
+            if t.serialization_format != "cdr":
+                problems.append(f"topic {t.name} is stored as {t.serialization_format!r}, not "
+                                "CDR: its messages cannot be decoded as ROS 2 messages")
         return topics
 
     def _parse_qos(self, text: Any, topic: str, where: str) -> tuple[Qos, ...]:
@@ -844,7 +857,11 @@ class BagReader:
         lo = -1 if start_ns is None else start_ns
         hi = 2**64 if stop_ns is None else stop_ns
         topic_type = {n: t.msgtype for n, t in self._topics.items()}
-        decomp = self._compression_mode == "message"
+        unzstd = None
+        if self._compression_mode == "message":
+            import zstandard
+
+            unzstd = zstandard.ZstdDecompressor().decompress
         decoder = self._decode
 
         units: list[tuple[int, int, int, _ChunkRef | None]] = []
@@ -861,6 +878,24 @@ class BagReader:
                 if lo <= t < hi:
                     units.append((t, f.index, off, None))
         units.sort(key=lambda u: (u[0], u[1], u[2]))
+        undecompressed: list[str] = []  # messages skipped: where and why
+        try:
+            yield from self._merge(units, ids, wanted, lo, hi, topic_type, unzstd,
+                                   decoder, undecompressed)
+        finally:
+            if undecompressed:
+                n = len(undecompressed)
+                self.report.lost_messages = (self.report.lost_messages or 0) + n
+                problem = (f"{n} message(s) could not be decompressed and were skipped "
+                           f"(metadata.yaml says per-message compression); first: "
+                           f"{undecompressed[0]}" + (f"; last: {undecompressed[-1]}" if n > 1
+                                                     else ""))
+                self.report.problems.append(problem)
+                warnings.warn(BagWarning(problem), stacklevel=2)
+
+    def _merge(self, units, ids, wanted, lo, hi, topic_type, unzstd, decoder,
+               undecompressed: list[str]) -> Iterator[BagMessage]:
+        """The messages of ``units`` (chunks and loose records) merged into log-time order."""
         heap: list[tuple[int, int, int, int, BagMessage]] = []
         i = 0
         n_units = len(units)
@@ -883,10 +918,14 @@ class BagReader:
                     if not lo <= m.log_time < hi:
                         continue
                     data = m.data
-                    if decomp:
-                        import zstandard
-
-                        data = zstandard.ZstdDecompressor().decompress(data)
+                    if unzstd:
+                        try:
+                            data = unzstd(data)
+                        except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and kin
+                            undecompressed.append(
+                                f"{f.path.name}: message {k} of the record at byte {off} "
+                                f"({ch.topic}, log time {m.log_time} ns): {exc}")
+                            continue
                     bm = BagMessage(ch.topic, topic_type.get(ch.topic, ""), m.log_time, data,
                                     decoder)
                     batch.append((m.log_time, fidx, off, k, bm))

@@ -88,6 +88,9 @@ DEFAULT_PARAMS_FILE = "paper_full_states.yaml"
 DEFAULT_REORDER_WINDOW = 20_000
 _DIAG_NAME = "identifier: payload estimate"
 _GC_THRESHOLD = 100_000  # generation-0 threshold of the cyclic GC during a replay
+#: a measurement topic's header stamp this far below its newest (in arrival order) starts a
+#: new timeline (a simulator restarted while recording): far beyond any reordering
+TIMELINE_JUMP_NS = 1_000_000_000
 _JOINT_STATE = TOPIC_TYPES[TOPIC_JOINT_STATES]
 
 
@@ -198,7 +201,12 @@ class LiveComparison:
         same = self.equal(rtol)
         text = (f"{head}; {'; '.join(extra) + '; ' if extra else ''}"
                 f"{'EQUAL' if same else 'DIFFERENT'} (rtol {rtol:g})")
-        return text if same else text + "; the live identifier ran with other parameters?"
+        if same:
+            return text
+        if not extra and self.max_rel_diff <= 1e-6:
+            return text + ("; the same estimates to rounding (the live run used another "
+                           "version of payload_id, numpy or BLAS?)")
+        return text + "; the live identifier ran with other parameters?"
 
 
 def _stamps(stamps: Sequence[int], n: int = 5) -> str:
@@ -214,7 +222,10 @@ class ReplayResult:
     not publish an estimate for); ``counters``: the node's counters at the end (received_joint,
     paired, rejected, gaps, windows, dropped_windows, ...); ``messages``: measurement messages
     fed to the node; ``skipped``: messages that could not be decoded or converted, with
-    ``skip_reasons`` (reason -> count); ``late``: messages fed after a later stamp (beyond the
+    ``skip_reasons`` (reason -> count) and ``skip_first`` (reason -> log time [ns] of its first
+    message); ``timelines``: log times [ns] at which the header stamps started over (a restarted
+    simulator: each timeline is reordered and fed on its own, in arrival order, as the live node
+    received them); ``late``: messages fed after a later stamp (beyond the
     reorder window); ``diagnostics``: every diagnostic the node published (incl. the final
     one); ``live``: the live identifier's estimates found in the bag; ``live_status``: window
     stamp -> live diagnostic status; ``live_final``: the live final diagnostic values;
@@ -230,7 +241,9 @@ class ReplayResult:
     messages: int = 0
     skipped: int = 0
     skip_reasons: dict[str, int] = field(default_factory=dict)
+    skip_first: dict[str, int] = field(default_factory=dict)  # reason -> first log time [ns]
     late: int = 0
+    timelines: list[int] = field(default_factory=list)  # log time [ns] where each later starts
     diagnostics: list[DiagnosticSample] = field(default_factory=list)
     live: list[LiveWindow] = field(default_factory=list)
     live_status: dict[int, str] = field(default_factory=dict)
@@ -239,6 +252,17 @@ class ReplayResult:
     notes: list[str] = field(default_factory=list)
     wall_s: float = 0.0
     span_s: float = 0.0
+
+    def skip(self, reason: str, log_time_ns: int) -> None:
+        """Count one message left out for ``reason`` (the first one's log time is kept)."""
+        self.skip_reasons[reason] = self.skip_reasons.get(reason, 0) + 1
+        self.skip_first.setdefault(reason, int(log_time_ns))
+
+    @property
+    def dropped(self) -> list[tuple[int, str]]:
+        """(stamp [ns], reason) of every window the node dropped (its DROPPED diagnostics)."""
+        return [(d.stamp_ns, d.message.removeprefix("window dropped: "))
+                for d in self.diagnostics if dict(d.values).get("status") == "DROPPED"]
 
     @property
     def estimates(self) -> list[ReplayWindow]:
@@ -289,7 +313,11 @@ class ReplayResult:
             "messages": self.messages,
             "skipped": self.skipped,
             "skip_reasons": dict(self.skip_reasons),
+            "skip_first_log_time_ns": dict(self.skip_first),
+            "dropped_windows": [{"stamp_s": s * 1e-9, "reason": why}
+                                for s, why in self.dropped],
             "late": self.late,
+            "timeline_restarts_log_time_ns": list(self.timelines),
             "live": None if cmp is None else {
                 "estimates": len(self.live), "matched": len(cmp.matched),
                 "replay_only_stamps_ns": list(cmp.replay_only),
@@ -394,6 +422,11 @@ def _check_topics(reader: BagReader, joint: str, link: str, namespace: str) -> N
         raise BagError(f"bag {reader.path} has no topic {' and no topic '.join(missing)}"
                        f"{hint}; topics present: {present}")
     reader.check_types({joint: _JOINT_STATE, link: _JOINT_STATE}, strict=True)
+    foreign = [f"{t} ({topics[t].serialization_format!r})" for t in (joint, link)
+               if topics[t].serialization_format != "cdr"]
+    if foreign:
+        raise BagError(f"bag {reader.path}: {', '.join(foreign)} not stored as CDR, the only "
+                       "serialization ROS 2 bags of these messages use; nothing to replay")
     empty = [t for t in (joint, link) if topics[t].count == 0]
     if empty:
         raise BagError(f"bag {reader.path}: no readable message on {', '.join(empty)}; "
@@ -485,10 +518,18 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
     # Reorder buffer: collect up to 2 * window messages, sort (timsort: linear on the nearly
     # sorted input), feed the first window of them. A message is fed in stamp order unless
     # more than `window` messages with later stamps arrived before it.
+    # A stamp far below its topic's newest starts a new timeline: its messages are held until
+    # the other topic has started over too, then the old timeline is fed to its end and the
+    # held messages become the pending ones (sorting both timelines together would interleave
+    # them).
     pending: list[tuple[int, int, int, StateSample]] = []
+    held: list[tuple[int, int, int, StateSample]] | None = None
+    newest: list[int | None] = [None, None]  # per topic, in arrival order
+    jumped = [False, False]
     seq = 0
     first: int | None = None
     last = -1
+    span_ns = 0  # of the timelines already fed
     live_est: list[InertiaSample] = []
     live_cov: list[LabelledMatrix] = []
     counters = node.counters
@@ -513,6 +554,18 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
         result.late += late
         result.messages += len(items)
 
+    def new_timeline() -> None:
+        nonlocal pending, held, first, last, span_ns
+        pending.sort()
+        feed(pending)
+        if first is not None:
+            span_ns += last - first
+        first, last = None, -1
+        pending, held = held or [], None
+        jumped[:] = [False, False]
+        for k in (0, 1):
+            newest[k] = max((p[0] for p in pending if p[1] == k), default=None)
+
     # one codec per topic: each sees one layout, so every message takes the fast path
     decoders = (JointStateCodec().decode, JointStateCodec().decode)
     for msg in messages:
@@ -523,11 +576,26 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
                 try:
                     sample = _slow_sample(msg)
                 except Exception as exc:  # rosbags or conversion: skip, count, say why
-                    reason = f"{msg.topic}: {type(exc).__name__}: {exc}"
                     result.skipped += 1
-                    result.skip_reasons[reason] = result.skip_reasons.get(reason, 0) + 1
+                    result.skip(f"{msg.topic}: {type(exc).__name__}: {exc}", msg.log_time_ns)
                     continue
-            pending.append((sample.stamp_ns, slot, seq, sample))
+            stamp = sample.stamp_ns
+            top = newest[slot]
+            if not jumped[slot]:
+                if top is not None and stamp < top - TIMELINE_JUMP_NS:
+                    jumped[slot] = True
+                    if held is None:
+                        held = []
+                        result.timelines.append(msg.log_time_ns)
+                elif top is None or stamp > top:
+                    newest[slot] = stamp
+            if jumped[slot]:
+                held.append((stamp, slot, seq, sample))
+                seq += 1
+                if jumped[1 - slot] or len(held) >= 2 * window:
+                    new_timeline()
+                continue
+            pending.append((stamp, slot, seq, sample))
             seq += 1
             if len(pending) >= 2 * window:
                 pending.sort()
@@ -551,13 +619,14 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
                     result.live_final = values
                 elif "window_end" in values and "status" in values:
                     result.live_status[d.stamp_ns] = values["status"]
+    if held is not None:  # only one topic started over
+        new_timeline()
     pending.sort()
     feed(pending)
     before = counters.windows
     final = node.flush()
     _collect(node, final, counters.windows - before, windows, diagnostics)
-    if first is not None:
-        result.span_s = (last - first) * 1e-9
+    result.span_s = (span_ns + (last - first if first is not None else 0)) * 1e-9
     result.counters = {k: int(v) for k, v in vars(counters).items()}
     covs = live_cov if len(live_cov) == len(live_est) else None
     result.live = [LiveWindow(e.stamp_ns, e.mass, e.izz,
@@ -572,8 +641,7 @@ def _side_sample(msg: BagMessage, result: ReplayResult) -> Any:
     try:
         return convert.to_sample(msg.msgtype, msg.decode())
     except Exception as exc:  # a broken live result must not stop the replay
-        reason = f"{msg.topic}: {type(exc).__name__}: {exc}"
-        result.skip_reasons[reason] = result.skip_reasons.get(reason, 0) + 1
+        result.skip(f"{msg.topic}: {type(exc).__name__}: {exc}", msg.log_time_ns)
         return None
 
 
@@ -617,12 +685,18 @@ def _notes(result: ReplayResult, node: Any) -> None:
     if result.late:
         notes.append(f"{result.late} message(s) arrived more than the reorder window late and "
                      "were fed out of stamp order")
-    if c.get("paired", 0) == 0 and result.messages:
+    if c.get("paired", 0) == 0 and result.messages and not c.get("rejected") \
+            and not result.skipped and not c.get("clock_resets"):
         notes.append("no joint_states/link_states pair shared a header stamp: the topics do not "
                      "come from one synchronized source")
     elif c.get("gaps", 0) and not result.windows:
         notes.append(f"{c['gaps']} gap(s) in the stamps and no window: does sample_rate "
                      f"({node.rate:g} Hz) match the bag's stamp spacing?")
+    if result.timelines:
+        notes.append(f"the header stamps started over {len(result.timelines)} time(s) (a "
+                     "restarted simulator?): each timeline was fed on its own, in the order "
+                     "recorded; the identifier counted "
+                     f"{c.get('clock_resets', 0)} clock reset(s)")
     f = result.live_final
     if f:
         for key, topic in (("received_joint", "joint_states"), ("received_link", "link_states")):
@@ -696,7 +770,14 @@ def format_summary(result: ReplayResult) -> str:
     if cmp is not None:
         lines.append(cmp.summary())
     for reason, n in list(result.skip_reasons.items())[:5]:
-        lines.append(f"skipped {n}x: {reason}")
+        first = result.skip_first.get(reason)
+        lines.append(f"skipped {n}x: {reason}"
+                     + (f" (first at log time {first} ns)" if first is not None else ""))
+    dropped = result.dropped
+    for stamp, why in dropped[:5]:
+        lines.append(f"dropped window at {stamp * 1e-9:.3f} s: {why}")
+    if len(dropped) > 5:
+        lines.append(f"... and {len(dropped) - 5} more dropped window(s)")
     lines += [f"note: {n}" for n in result.notes]
     lines.append(f"replayed {result.span_s:.3f} s of message time in {result.wall_s:.3f} s: "
                  f"{result.speed:.1f}x real time, {result.messages_per_s:.0f} messages/s")

@@ -317,6 +317,14 @@ class StampPairer:
             self._drop(s)
         return n
 
+    def finish(self) -> None:
+        """The end of the stream: the pending stamps' partners will not come (unpaired), and
+        messages held back as possibly a new clock were too few to be one (out of order)."""
+        self.drain()
+        if self._behind:
+            self.counters.out_of_order += len(self._behind)
+            self._behind = []
+
 
 def _same(a: StateSample | None, b: StateSample | None) -> bool:
     """True if two messages are copies of each other (NaN equal to NaN: a redelivered message

@@ -265,6 +265,7 @@ class IdentifierNode:
         """Results of the windows still being identified (waits up to ``timeout_s``), then the
         final diagnostics: counters and the state of the last window."""
         c = self.counters
+        self.pairer.finish()  # no partner will arrive for the pending stamps now
         self._collect(wait_s=timeout_s)
         while self._jobs:  # did not finish in time
             self._jobs.popleft()[0].cancel()
