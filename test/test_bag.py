@@ -728,6 +728,27 @@ def test_a_topic_not_stored_as_cdr_is_named(tmp_path: Path) -> None:
     assert reader.topics["/joint_states"].serialization_format == "json"
 
 
+def test_an_unparseable_schema_is_reported_and_the_default_definition_decodes(
+        tmp_path: Path) -> None:
+    """rosbags reads "this is not a msg" as a field 'is' of an undefined type 'this': the schema
+    is reported and Humble's definition decodes the (standard) bytes."""
+    from mcap.writer import Writer as McapWriter
+
+    path = tmp_path / "bad_schema.mcap"
+    cdr = bytes(TS.serialize_cdr(joint_state(3), "sensor_msgs/msg/JointState"))
+    with path.open("wb") as fh:
+        w = McapWriter(fh)
+        w.start(profile="ros2", library="test")
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", b"this is not a msg")
+        cid = w.register_channel("/joint_states", "cdr", sid)
+        w.add_message(cid, log_time=5, publish_time=5, data=cdr)
+        w.finish()
+    with pytest.warns(BagWarning, match=r"names undefined type\(s\) sensor_msgs/msg/this"):
+        reader, got = read_all(path)
+    assert list(got[0].decode().position) == list(joint_state(3).position)
+    assert reader.standard_definition("sensor_msgs/msg/JointState")
+
+
 def test_storage_files_metadata_does_not_list_are_named(tmp_path: Path) -> None:
     path = tmp_path / "bag"
     with BagWriter(path) as bag:

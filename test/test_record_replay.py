@@ -574,3 +574,34 @@ def test_messages_pending_at_the_end_count_as_unpaired(samples: dict) -> None:
     assert node.counters.unpaired == 0
     node.flush()
     assert node.counters.unpaired == 1 and node.pairer.pending == 0
+
+
+def test_a_bag_whose_joint_state_schema_differs_is_decoded_with_its_schema(
+        samples: dict, tmp_path: Path) -> None:
+    """The bytes follow the bag's schema (MCAP): a JointState defined with velocity before
+    position must not be read with Humble's fixed layout (position and velocity swapped)."""
+    from rosbags.typesys import get_types_from_msg
+
+    store = get_typestore(Stores.EMPTY)
+    store.register({k: v for k, v in TS.fielddefs.items()
+                    if k in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")})
+    store.register(get_types_from_msg("std_msgs/Header header\nstring[] name\n"
+                                      "float64[] velocity\nfloat64[] position\n"
+                                      "float64[] effort\n", JS))
+    T = store.types
+    bag = tmp_path / "swapped"
+    with BagWriter(bag, typestore=store) as b:
+        for t in ("/joint_states", "/link_states"):
+            b.add_topic(t, JS)
+        for x in samples["meas"]:
+            s = x.sample
+            sec, nsec = divmod(s.stamp_ns, 10**9)
+            msg = T[JS](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](sec, nsec),
+                                                 s.frame_id), list(s.names),
+                        np.array(s.velocity, float), np.array(s.position, float),
+                        np.array(s.effort, float))
+            b.write("/" + x.topic, s.stamp_ns + 3_000_000, bytes(store.serialize_cdr(msg, JS)))
+    res = replay(bag)
+    assert [(w.stamp_ns, w.mass, w.inertia) for w in res.windows] == [
+        (1_800_000_000, samples["estimate"].mass, samples["estimate"].inertia)]
+    assert any("schema of sensor_msgs/msg/JointState differs" in n for n in res.notes)

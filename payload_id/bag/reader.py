@@ -558,6 +558,16 @@ class _McapFile:
 _QOS_CACHE: dict[str, tuple[Qos, ...]] = {}
 
 
+def _type_refs(spec: Any) -> Iterator[str]:
+    """The message type names a rosbags field spec refers to (through arrays and sequences)."""
+    kind, rest = spec
+    name = getattr(kind, "name", "")
+    if name == "NAME":
+        yield rest
+    elif name in ("ARRAY", "SEQUENCE"):
+        yield from _type_refs(rest[0])
+
+
 def _log_time(m: Message) -> int:
     return m.log_time
 
@@ -794,6 +804,18 @@ class BagReader:
                 except Exception as exc:  # a bad schema must not stop reading the bytes
                     self.report.problems.append(f"schema of {sch.name} unparseable ({exc}); "
                                                 "decoding uses the default definitions")
+        known = set(default.fielddefs)
+        while True:  # a type whose fields name an undefined type cannot decode anything
+            broken = {name: missing for name, (_, fields) in typs.items()
+                      if (missing := sorted(ref for _, spec in fields for ref in _type_refs(spec)
+                                            if ref not in typs and ref not in known))}
+            if not broken:
+                break
+            for name, missing in broken.items():
+                del typs[name]
+                self.report.problems.append(
+                    f"schema of {name} in the bag names undefined type(s) {', '.join(missing)} "
+                    "(unparseable?); decoding it uses the default definition")
         store = get_typestore(Stores.EMPTY)
         try:
             store.register(typs)
@@ -808,7 +830,15 @@ class BagReader:
             return chosen.deserialize_cdr(cdr, msgtype)
 
         self._store = own if typs else default
+        self._default_types = default
         self._decode = decode
+
+    def standard_definition(self, msgtype: str) -> bool:
+        """Whether the bag decodes ``msgtype`` with ROS 2 Humble's own field layout (its schema
+        is absent, or defines the same fields in the same order): a fixed-layout decoder may
+        then read the bytes; otherwise only the bag's schema can."""
+        own = self._store.fielddefs.get(msgtype)
+        return own is None or own == self._default_types.fielddefs.get(msgtype)
 
     # -- public API ----------------------------------------------------------------------------
     @property

@@ -504,15 +504,21 @@ def _replay_bag(node: Any, bag_path: str | Path, raw: dict[str, Any], joint: str
         wanted = [t for t in (joint, link, est_topic, cov_topic, diag_topic) if t]
         result = ReplayResult(Path(bag_path), {"joint_states": joint, "link_states": link},
                               dict(raw))
+        standard = reader.standard_definition(_JOINT_STATE)
+        if not standard:
+            result.notes.append(f"the bag's schema of {_JOINT_STATE} differs from ROS 2 "
+                                "Humble's: its messages are decoded with the bag's schema")
         _run(node, reader.messages(wanted), joint, link, est_topic, cov_topic, diag_topic,
-             reorder_window, result)
+             reorder_window, result, fast=standard)
         result.read_report = reader.report
     return result
 
 
 def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
          est_topic: str | None, cov_topic: str | None, diag_topic: str | None,
-         window: int, result: ReplayResult) -> None:
+         window: int, result: ReplayResult, fast: bool = True) -> None:
+    """``fast``: decode the measurements with the fixed-layout codec (the bag's JointState
+    schema is Humble's), else with the bag's schema (rosbags)."""
     slots = {joint: 0, link: 1}
     rel = (TOPIC_JOINT_STATES, TOPIC_LINK_STATES)
     # Reorder buffer: collect up to 2 * window messages, sort (timsort: linear on the nearly
@@ -567,7 +573,8 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
             newest[k] = max((p[0] for p in pending if p[1] == k), default=None)
 
     # one codec per topic: each sees one layout, so every message takes the fast path
-    decoders = (JointStateCodec().decode, JointStateCodec().decode)
+    decoders = (JointStateCodec().decode, JointStateCodec().decode) if fast else \
+        ((lambda cdr: None),) * 2
     for msg in messages:
         slot = slots.get(msg.topic)
         if slot is not None:
