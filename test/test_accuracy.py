@@ -13,8 +13,8 @@ from payload_id.evaluation.accuracy import (Scenario, accuracy_report, monte_car
                                             scenarios)
 from payload_id.evaluation.crlb import crlb
 from payload_id.identification import OK, WARN, IdentifierConfig, Window
-from payload_id.identification.refine import (OutputErrorModel, fit_output_error, identify_ml,
-                                              residual_whiteness)
+from payload_id.identification.refine import OutputErrorModel, fit_output_error, identify_ml
+from payload_id.identification.whiteness import residual_whiteness
 from payload_id.identification.robust import identify_modal, modal_stage
 from payload_id.model import (PAPER_PLANT, SensorChannel, SensorSet, discrete_state_space,
                               full_state_sensors, strain_gauge_sensors)

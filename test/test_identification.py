@@ -364,3 +364,90 @@ def test_realize_is_the_chain_identify_runs():
     est = Estimate(method="paper")
     assert realize(short, cfg, est) is None
     assert est.status == ERROR and est.reasons[0].startswith("OKID failed: too few samples")
+
+
+# -- bad inputs found by an adversarial review (2026-12-14) ------------------------------------
+from payload_id.model.sensors import SensorChannel, SensorSet  # noqa: E402
+
+ENCODER_ONLY = SensorSet((SensorChannel("theta", "encoder"),))
+GYRO_ONLY = SensorSet((SensorChannel("theta_dot", "gyro"),))
+
+
+def _reduced(sensors, noise, seed):
+    rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, PaperBurst(), 1.8, 1e-3)
+    y = add_noise(rec.y, noise, seed)[0] if noise else rec.y
+    return rec, Window(rec.t, rec.tau, y, sensors.names)
+
+
+def test_epoch_stamps_give_the_same_estimate_as_relative_ones() -> None:
+    """t = 1.7e9 s + k ms holds each step to 2.4e-7 s only: the median step was 7e-5 too small
+    and put ml and frequency 10-18 SD off; the span over K - 1 is exact to 1e-7."""
+    sensors = full_state_sensors(2)
+    rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, PaperBurst(), 1.8, 1e-3)
+    y = add_noise(rec.y, 0.05, 1)[0]
+    for method in ("ml", "frequency"):
+        cfg = IdentifierConfig(PAPER_PLANT, sensors, method=method)
+        rel = identify(Window(rec.t, rec.tau, y, sensors.names), cfg)
+        epoch = identify(Window(rec.t + 1.7e9, rec.tau, y, sensors.names), cfg)
+        assert epoch.status == rel.status == OK
+        assert abs(epoch.mass - rel.mass) < 0.02 * rel.sd_mass, method
+        assert abs(epoch.inertia - rel.inertia) < 0.02 * rel.sd_inertia, method
+
+
+def test_two_payloads_that_fit_alike_are_an_error_naming_both() -> None:
+    """An encoder alone at 1 % noise: the first mode's frequency and the rigid response fit
+    (100, 200) and about (212, 105) alike; 5 of 10 seeds had been OK at the wrong one."""
+    rec, w = _reduced(ENCODER_ONLY, 0.01, 1)
+    for method in ("modal", "ml"):
+        est = identify(w, IdentifierConfig(PAPER_PLANT, ENCODER_ONLY, method=method))
+        assert est.status == ERROR and math.isnan(est.mass), (method, est.mass)
+        assert "two payloads fit the window alike" in est.reasons[-1]
+        pair = sorted([(est.quality["best_mass"], est.quality["best_inertia"]),
+                       (est.quality["alternative_mass"], est.quality["alternative_inertia"])])
+        assert abs(pair[0][0] / 100 - 1) < 0.03 and abs(pair[1][0] / 212 - 1) < 0.03, pair
+        assert est.quality["alternative_delta_chi2"] < 10.83
+
+
+def test_the_start_that_fits_better_wins() -> None:
+    """A gyro alone, noise-free: the first pass's two local minima fit alike, the best one
+    went on to (213.6, 104.6) at 4 % residual; both are now run and the data pick the truth."""
+    _, w = _reduced(GYRO_ONLY, 0.0, 0)
+    est = identify(w, IdentifierConfig(PAPER_PLANT, GYRO_ONLY, method="modal"))
+    assert est.status == OK
+    assert abs(est.mass / 100 - 1) < 1e-6 and abs(est.inertia / 200 - 1) < 1e-6
+    assert est.quality["alternative_delta_chi2"] > 1e3
+
+
+def test_malformed_windows_are_named() -> None:
+    sensors = strain_gauge_sensors()
+    rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, PaperBurst(), 1.8, 1e-3)
+    cfg = IdentifierConfig(PAPER_PLANT, sensors, method="modal")
+    with pytest.raises(IdentificationError, match="window shapes do not agree: t \\(1, 1800\\)"):
+        identify(Window(rec.t[None, :], rec.tau, rec.y, sensors.names), cfg)
+    with pytest.raises(IdentificationError, match="tau hold\\(s\\) complex values"):
+        identify(Window(rec.t, rec.tau * (1 + 0.5j), rec.y, sensors.names), cfg)
+    y = rec.y.copy()
+    y[2, 700] = np.nan
+    t = rec.t.copy()
+    t[3:10] = np.nan
+    est = identify(Window(t, rec.tau, y, sensors.names), cfg)
+    assert est.reasons == ["non-finite samples (NaN/inf): 8 value(s) in strain_1 (1, first at "
+                           "sample 700, t = 0.7 s); t (7, first at sample 3)"]
+    est = identify(Window(rec.t[::-1].copy(), rec.tau, rec.y, sensors.names), cfg)
+    assert "the stamps do not increase" in est.reasons[0]
+    for method in ("modal", "ml", "frequency"):
+        est = identify(Window(rec.t, rec.tau * 1e160, rec.y, sensors.names),
+                       IdentifierConfig(PAPER_PLANT, sensors, method=method))
+        assert est.status == ERROR and "squares overflow in ['tau']" in est.reasons[0], method
+
+
+def test_noise_free_estimates_carry_the_rounding_floor() -> None:
+    """Noise-free windows are identified to ~1e-10 relative; their statistical SDs of 1e-13
+    would put exact estimates 1000s of SDs off: a 1e-9 relative floor is added."""
+    sensors = full_state_sensors(2)
+    rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, PaperBurst(), 1.8, 1e-3)
+    for method in ("modal", "ml"):
+        est = identify(Window(rec.t, rec.tau, rec.y, sensors.names),
+                       IdentifierConfig(PAPER_PLANT, sensors, method=method))
+        assert est.sd_mass >= 1e-9 * est.mass and est.sd_inertia >= 1e-9 * est.inertia
+        assert abs(est.mass - 100) < 4 * est.sd_mass and abs(est.inertia - 200) < 4 * est.sd_inertia

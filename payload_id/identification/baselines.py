@@ -339,7 +339,9 @@ def build_regression(window, plant, sensors: SensorSet,
     t = np.asarray(window.t, dtype=float)
     if t.size < 5:
         raise RegressionError(f"too few samples for the regression: {t.size}")
-    dt = float(np.median(np.diff(t)))
+    from payload_id.identification.pipeline import sample_interval
+
+    dt = sample_interval(t)
     q, vel = _signals(window, model, sensors, dt, s)
     tau = _lowpass(np.asarray(window.tau, dtype=float), dt, s)
     N = model.n_dof

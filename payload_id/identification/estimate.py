@@ -13,6 +13,9 @@ OK, WARN, ERROR = "OK", "WARN", "ERROR"
 _LEVEL = {OK: 0, WARN: 1, ERROR: 2}
 #: relative SD at which an estimate carries no information about the payload (ERROR)
 UNINFORMATIVE_RELATIVE_SD = 1.0
+#: relative SD added to every payload estimate's variance (in quadrature): the precision of the
+#: computation itself (noise-free windows are identified to 1e-10 .. 4e-10 relative)
+ROUNDING_RELATIVE_SD = 1e-9
 #: why a window may not determine the payload (appended to the reasons that follow from it)
 WEAK = "excitation too weak for the window, or too much noise"
 
@@ -81,7 +84,10 @@ class Estimate:
                           f"{inertia:.4g} kg m^2 (both must be > 0)")
             return False
         self.mass, self.inertia = float(mass), float(inertia)
-        self.covariance = np.asarray(covariance, float)
+        # the rounding floor: noise-free windows give statistical SDs of 1e-13 relative while
+        # the computation is exact to ~1e-10 only, which would put exact estimates at 1000 SD
+        floor = (ROUNDING_RELATIVE_SD * np.array([self.mass, self.inertia]))**2
+        self.covariance = np.asarray(covariance, float) + np.diag(floor)
         return True
 
     def withhold(self, reason: str) -> None:

@@ -161,6 +161,19 @@ def saturation(row: np.ndarray, at_least: int = 1,
     return best, value
 
 
+def sample_interval(t: np.ndarray) -> float:
+    """The sample interval [s] of uniformly stamped samples ``t`` (K >= 2): the span over
+    K - 1. Not the median of the steps: epoch stamps (t ~ 1.7e9 s) hold each step only to
+    2.4e-7 s, so the steps alternate between two rounded values and their median is off by
+    up to 1e-4 relative, which biases every frequency and so the payload."""
+    return float((t[-1] - t[0]) / (t.size - 1))
+
+
+def _first_bad(row: np.ndarray, t: np.ndarray) -> str:
+    k = int(np.flatnonzero(~np.isfinite(row))[0])
+    return f"first at sample {k}" + (f", t = {t[k]:.6g} s" if np.isfinite(t[k]) else "")
+
+
 def record_span(window: Window, est: Estimate) -> None:
     """Write the window's sample count and time span into ``est`` (every method reports them,
     whatever the outcome)."""
@@ -182,22 +195,28 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
         raise IdentificationError(
             f"window channels {list(window.channels)} do not match the configured sensors "
             f"{list(config.sensors.names)} (names and order must agree)")
+    complex_parts = [n for n, a in (("t", window.t), ("tau", window.tau), ("y", window.y))
+                     if np.iscomplexobj(a)]
+    if complex_parts:
+        raise IdentificationError(f"window {', '.join(complex_parts)} hold(s) complex values: "
+                                  "samples must be real")
     if window.y.ndim != 2 or window.y.shape != (len(config.sensors), window.n_samples) \
-            or window.tau.shape != (window.n_samples,):
+            or window.tau.shape != (window.n_samples,) or window.t.ndim != 1:
         raise IdentificationError(
             f"window shapes do not agree: t {window.t.shape}, tau {window.tau.shape}, "
             f"y {window.y.shape} (expected ({len(config.sensors)}, {window.n_samples}))")
     K = window.n_samples
     record_span(window, est)
     bad = ~np.isfinite(window.y)
-    if bad.any() or not np.isfinite(window.tau).all() or not np.isfinite(window.t).all():
-        rows = [config.sensors.names[i] for i in np.flatnonzero(bad.any(axis=1))]
-        if not np.isfinite(window.tau).all():
-            rows.append("tau")
-        if not np.isfinite(window.t).all():
-            rows.append("t")
-        est.flag(ERROR, f"non-finite samples (NaN/inf) in {rows}: "
-                 f"{int(bad.sum() + (~np.isfinite(window.tau)).sum())} values")
+    bad_tau, bad_t = ~np.isfinite(window.tau), ~np.isfinite(window.t)
+    if bad.any() or bad_tau.any() or bad_t.any():
+        where = [f"{config.sensors.names[i]} ({int(bad[i].sum())}, "
+                 f"{_first_bad(window.y[i], window.t)})" for i in np.flatnonzero(bad.any(axis=1))]
+        for name, row, mask in (("tau", window.tau, bad_tau), ("t", window.t, bad_t)):
+            if mask.any():
+                where.append(f"{name} ({int(mask.sum())}, {_first_bad(row, window.t)})")
+        est.flag(ERROR, f"non-finite samples (NaN/inf): {int(bad.sum() + bad_tau.sum() + bad_t.sum())}"
+                 f" value(s) in " + "; ".join(where))
         return None
     p = config.observer_order_used if observer else 1
     need = p + 1 + (1 + p * (1 + len(config.sensors)))
@@ -208,14 +227,28 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
                     else ""))
         return None
     dts = np.diff(window.t)
-    dt = float(np.median(dts))
-    if not dt > 0 or np.max(np.abs(dts - dt)) > 1e-3 * dt:
-        est.flag(ERROR, f"samples are not uniformly spaced: dt from {dts.min():.6g} to "
-                 f"{dts.max():.6g} s (gaps or out-of-order stamps)")
+    dt = sample_interval(window.t)
+    if not dt > 0:
+        est.flag(ERROR, f"the stamps do not increase: t runs from {window.t[0]:.9g} to "
+                 f"{window.t[-1]:.9g} s (reversed or constant time column?)")
         return None
-    tau_rms = float(np.sqrt(np.mean(window.tau**2)))
+    if np.max(np.abs(dts - dt)) > 1e-3 * dt:
+        k = int(np.argmax(np.abs(dts - dt)))
+        est.flag(ERROR, f"samples are not uniformly spaced: dt from {dts.min():.6g} to "
+                 f"{dts.max():.6g} s, mean {dt:.6g} s; worst step {dts[k]:.6g} s after sample "
+                 f"{k} (t = {window.t[k]:.9g} s): gaps or out-of-order stamps")
+        return None
+    with np.errstate(over="ignore"):
+        tau_rms = float(np.sqrt(np.mean(window.tau**2)))
+        y_power = np.mean(window.y**2, axis=1)
     if tau_rms == 0.0:
         est.flag(ERROR, "no excitation: the torque is zero over the whole window")
+        return None
+    huge = (["tau"] if not math.isfinite(tau_rms) else []) + \
+        [n for n, p in zip(config.sensors.names, y_power) if not math.isfinite(p)]
+    if huge:
+        est.flag(ERROR, f"values so large that their squares overflow in {huge} (|tau| up to "
+                 f"{float(np.max(np.abs(window.tau))):.3g} N m): wrong units or a corrupt record?")
         return None
     y_max, y_min = window.y.max(axis=1), window.y.min(axis=1)
     dead = [n for n, hi, lo in zip(config.sensors.names, y_max, y_min) if hi == lo]

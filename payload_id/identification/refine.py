@@ -49,6 +49,8 @@ import scipy.signal
 import scipy.stats
 
 from payload_id.identification.estimate import inverse_information
+from payload_id.identification.whiteness import (WHITENESS_ALPHA, WhitenessResult, fit_percent,
+                                                 nonwhite_channels, residual_whiteness)
 from payload_id.model.manipulator import ManipulatorModel, undamped_modes
 from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
@@ -218,35 +220,6 @@ class OutputErrorModel:
 # --------------------------------------------------------------------------------------------
 # whiteness / model-mismatch test
 # --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class WhitenessResult:
-    """Ljung-Box statistic per channel (chi-square, ``lags`` dof), p-values, worst channel."""
-
-    statistic: np.ndarray
-    p_value: np.ndarray
-    lags: int
-    max_autocorrelation: np.ndarray
-
-    @property
-    def worst(self) -> int:
-        return int(np.argmin(self.p_value))
-
-
-def residual_whiteness(residuals: np.ndarray, lags: int = 20) -> WhitenessResult:
-    """Ljung-Box test Q = K (K+2) sum_{l=1..L} rho_l^2 / (K - l) of each row of ``residuals``."""
-    r = np.atleast_2d(np.asarray(residuals, dtype=float))
-    r = r - r.mean(axis=1, keepdims=True)
-    K = r.shape[1]
-    lags = int(min(lags, K // 4))
-    n = 1 << int(math.ceil(math.log2(2 * K)))
-    spec = np.fft.rfft(r, n=n, axis=1)
-    acov = np.fft.irfft(spec * np.conj(spec), n=n, axis=1)[:, :lags + 1]
-    rho = acov[:, 1:] / np.maximum(acov[:, :1], 1e-300)
-    q = K * (K + 2) * np.sum(rho**2 / (K - np.arange(1, lags + 1))[None, :], axis=1)
-    p = scipy.stats.chi2.sf(q, lags)
-    return WhitenessResult(q, p, lags, np.max(np.abs(rho), axis=1))
-
-
 # --------------------------------------------------------------------------------------------
 # the maximum-likelihood fit
 # --------------------------------------------------------------------------------------------
@@ -292,6 +265,15 @@ def _projected(model: OutputErrorModel, theta, u, y, w, physical: bool = False):
         _, v, _ = model.modes(theta)
         xm = scipy.linalg.block_diag(v, v) @ xm
     return r, xm
+
+
+def output_error_chi2(model: OutputErrorModel, theta, u: np.ndarray, y: np.ndarray,
+                      w: np.ndarray) -> float:
+    """|P_perp W (y - F(theta))|^2: the weighted output-error residual energy at payload
+    ``theta`` with the initial state fitted (``w``: 1 / noise SD per channel), the statistic
+    that compares two payloads on the same window (a chi-square difference)."""
+    r, _ = _projected(model, np.asarray(theta, float), u, y, w)
+    return float(r @ r)
 
 
 def _jacobian(model, theta, u, y, w, r0=None, rel_step=1e-6):
@@ -421,8 +403,7 @@ def fit_output_error(model: OutputErrorModel, u: np.ndarray, y: np.ndarray, thet
         cov = np.full((2, 2), np.inf)
         notes.append("singular Fisher information: the data do not determine both parameters")
     res = r.reshape(m_out, K) / w[:, None]
-    yc = y - y.mean(axis=1, keepdims=True)
-    fit = 1.0 - np.linalg.norm(res, axis=1) / np.maximum(np.linalg.norm(yc, axis=1), 1e-300)
+    fit = fit_percent(res, y)
     white = residual_whiteness(res, lags)
     return MLResult(theta, cov, x0, sd, res, fit, it, converged, float(r @ r), white,
                     time.perf_counter() - t_start, notes)
@@ -444,7 +425,8 @@ def identify_ml(window, config, start=None):
     """
     from payload_id.identification.estimate import ERROR, WARN, Estimate
     from payload_id.identification.pipeline import check_window
-    from payload_id.identification.robust import (identify_modal, model_modes, option,
+    from payload_id.identification.robust import (AMBIGUITY_CHI2, flag_ambiguous,
+                                                  identify_modal, model_modes, option,
                                                   output_error_model)
 
     t0 = time.perf_counter()
@@ -454,22 +436,40 @@ def identify_ml(window, config, start=None):
         return est
     if start is None:
         start = identify_modal(window, config, checked_dt=dt)
-    if not (math.isfinite(start.mass) and math.isfinite(start.inertia)):
+    sq = start.quality
+    # the modal stage found two payloads alike: the likelihood, which also reads the phase of
+    # the free vibration, may tell them apart; fit from both
+    starts = [(sq["best_mass"], sq["best_inertia"]), (sq["alternative_mass"],
+                                                      sq["alternative_inertia"])] \
+        if "best_mass" in sq else [(start.mass, start.inertia)]
+    if not all(math.isfinite(v) for v in starts[0]):
         est.flag(ERROR, "no start for the maximum-likelihood fit: " + "; ".join(start.reasons))
         return est
-    est.quality["modal_mass"], est.quality["modal_inertia"] = start.mass, start.inertia
+    est.quality["modal_mass"], est.quality["modal_inertia"] = starts[0]
     est.quality["modal_seconds"] = float(start.quality.get("seconds", math.nan))
     model = output_error_model(config.plant, config.sensors, dt)
     init = str(option(config, "initial_state", "estimate"))
     if init not in ("estimate", "rest"):
         raise ValueError(f"options.initial_state must be 'estimate' or 'rest', got {init!r}")
     lags = int(option(config, "whiteness_lags", 20))
-    try:
-        res = fit_output_error(model, window.tau, window.y, (start.mass, start.inertia),
-                               lags=lags, estimate_x0=(init == "estimate"))
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        est.flag(ERROR, f"maximum-likelihood fit failed: {exc}")
+    fits = []
+    for th0 in starts:
+        try:
+            fits.append(fit_output_error(model, window.tau, window.y, th0, lags=lags,
+                                         estimate_x0=(init == "estimate")))
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            failure = exc
+    if not fits:
+        est.flag(ERROR, f"maximum-likelihood fit failed: {failure}")
         return est
+    res, other, delta = fits[0], None, None
+    if len(fits) == 2 and np.max(np.abs(fits[1].theta / fits[0].theta - 1)) > 0.01:
+        w = 1.0 / fits[0].noise_sd
+        costs = [output_error_chi2(model, f.theta, window.tau, window.y, w) for f in fits]
+        res, other = (fits[0], fits[1]) if costs[0] <= costs[1] else (fits[1], fits[0])
+        delta = abs(costs[1] - costs[0])
+        est.quality["alternative_mass"], est.quality["alternative_inertia"] = other.theta
+        est.quality["alternative_delta_chi2"] = delta
     theta = res.theta
     q = est.quality
     q["ml_iterations"] = float(res.iterations)
@@ -503,20 +503,15 @@ def identify_ml(window, config, start=None):
     if noise_rel > floor:
         # family-wise level over the channels (Bonferroni): a correct model raises the flag in
         # about alpha of the windows whatever the number of channels
-        alpha = float(option(config, "whiteness_alpha", 1e-3)) / len(res.fit)
-        bad = [i for i in range(len(res.fit)) if res.whiteness.p_value[i] < alpha]
-        if bad:
-            names = config.sensors.names
-            detail = ", ".join(
-                f"{names[i]} (Ljung-Box Q = {res.whiteness.statistic[i]:.4g} on "
-                f"{res.whiteness.lags} lags, p = {res.whiteness.p_value[i]:.2g}, fit "
-                f"{100 * res.fit[i]:.4g} %)" for i in bad)
-            est.flag(WARN, "model mismatch: the output residual is not white in " + detail
-                     + "; the identification model does not explain the data (too few assumed "
-                     "modes, unmodelled dynamics or nonlinearity)")
+        text = nonwhite_channels(res.whiteness, res.fit, config.sensors.names,
+                                 float(option(config, "whiteness_alpha", WHITENESS_ALPHA)))
+        if text:
+            est.flag(WARN, text)
         smax = float(option(config, "max_shift_sd", 5.0))
         if q.get("shift_from_modal_sd", 0.0) > smax:
             est.flag(WARN, f"the maximum-likelihood estimate moved {q['shift_from_modal_sd']:.3g} "
                      f"SD from the modal-stage start (model mismatch or a local minimum)")
+    if delta is not None and delta <= AMBIGUITY_CHI2 and math.isfinite(est.mass):
+        flag_ambiguous(est, theta, other.theta, delta)
     q["seconds"] = time.perf_counter() - t0
     return est

@@ -65,7 +65,7 @@ import scipy.optimize
 import scipy.signal
 
 from payload_id.identification.estimate import inverse_information
-from payload_id.identification.refine import OutputErrorModel, _lfilter
+from payload_id.identification.refine import OutputErrorModel, _lfilter, output_error_chi2
 
 
 # --------------------------------------------------------------------------------------------
@@ -488,6 +488,10 @@ class ModalStageResult:
     passes: int
     seconds: float
     notes: list[str] = field(default_factory=list)
+    #: a second local minimum of the first pass that fitted about as well (cost within
+    #: AMBIGUOUS_START_RATIO of the best's): the payload may not be determined (see
+    #: :func:`identify_modal`)
+    alternative: np.ndarray | None = None
 
     @property
     def misfit_z(self) -> float:
@@ -497,6 +501,15 @@ class ModalStageResult:
     @property
     def frequency_gap_sd(self) -> float:
         return abs(self.omega_model[self.mode] - self.omega_hat) / self.omega_sd
+
+
+#: a first-pass local minimum whose cost is within this factor of the best's is run to the end
+#: too (on the windows tried it was within 1.02 when the sensors do not determine the payload,
+#: and at least 3.5 times the best, or absent, when they do)
+AMBIGUOUS_START_RATIO = 1.5
+#: two payloads whose output-error chi-squares differ by less than this (chi-square, 1 dof,
+#: exceeded with probability 1e-3) both fit the window: the data do not choose between them
+AMBIGUITY_CHI2 = 10.83
 
 
 class ModalStageError(ValueError):
@@ -573,6 +586,7 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     tau_col = True if static else tau_col_model
     span = 2 * np.pi / (K * dt)
     theta = None if theta_start is None else np.array(theta_start, float)
+    alternative = None
     w1 = _coarse_frequency(model, u, y, w, band, True, cache) if static else float(om[mode])
     omega_sd = math.nan
     w_hat = math.nan
@@ -650,11 +664,20 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         fun = lambda th: _md_residual_batch(pred, red, w, th, None)[0]  # noqa: E731
         if theta is None:
             best_cost = math.inf
+            local = []
             for cand in _start_on_frequency_curve(model, mode, w1, fun):
                 # pass 1 is refined by the next: stop at a tenth of an SD
                 th_c, r_c, jac_c, _ = _gauss_newton(fun, cand, chi2_step=1e-2)
+                local.append((float(r_c @ r_c), th_c))
                 if float(r_c @ r_c) < best_cost:
                     best_cost, theta, r, jac = float(r_c @ r_c), th_c, r_c, jac_c
+            alternative = next((th for c, th in local if th is not theta
+                                and c <= AMBIGUOUS_START_RATIO * best_cost
+                                and np.max(np.abs(th / theta - 1)) > 0.01), None)
+            if theta is None:
+                raise ModalStageError(
+                    "no payload start gives a finite fit (the residuals overflow: torque "
+                    f"RMS {float(np.sqrt(np.mean(u**2))):.3g} N m or outputs out of range?)")
             prev = theta.copy()
         else:
             prev = theta.copy()
@@ -698,7 +721,7 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     L, f = L[0], f[0]
     energy = _mode_energy(basis, L, f, amps, N)
     return ModalStageResult(theta, cov, mode, w_hat, omega_sd, om_model, sd, misfit, dof, amps,
-                            energy, passes, time.perf_counter() - t0, notes)
+                            energy, passes, time.perf_counter() - t0, notes, alternative)
 
 
 def _mode_energy(basis: ModalBasis, L, f, amps, N) -> np.ndarray:
@@ -869,12 +892,50 @@ def identify_modal(window, config, checked_dt: float | None = None):
         res = modal_stage(model, window.tau, window.y, rigid_frequency=config.rigid_frequency,
                           mode=mode,
                           frequency_terms=str(option(config, "modal_frequency_terms", "identified")))
-    except (ModalStageError, np.linalg.LinAlgError, ValueError) as exc:
+    except np.linalg.LinAlgError as exc:
+        est.flag(ERROR, f"modal stage failed: the fit went to a non-physical payload ({exc}): "
+                 "the data do not fit the model (torque or output units, sensor configuration, "
+                 "plant parameters?)")
+        return est
+    except (ModalStageError, ValueError) as exc:
         est.flag(ERROR, f"modal stage failed: {exc}")
         return est
+    other = None
+    if res.alternative is not None:
+        try:
+            other = modal_stage(model, window.tau, window.y, config.rigid_frequency, mode,
+                                theta_start=res.alternative, frequency_terms=str(option(
+                                    config, "modal_frequency_terms", "identified")))
+        except (ModalStageError, np.linalg.LinAlgError, ValueError):
+            other = None
+    delta = None
+    if other is not None and np.max(np.abs(other.theta / res.theta - 1)) > 0.01:
+        w = 1.0 / res.noise_sd
+        costs = [output_error_chi2(model, r.theta, window.tau, window.y, w) for r in (res, other)]
+        if costs[1] < costs[0]:  # the other start fits the data better: it is the estimate
+            res, other = other, res
+        delta = abs(costs[1] - costs[0])
+        est.quality["alternative_mass"], est.quality["alternative_inertia"] = other.theta
+        est.quality["alternative_delta_chi2"] = delta
     _fill_modal(est, res, model, config, window)
+    if delta is not None and delta <= AMBIGUITY_CHI2 and math.isfinite(est.mass):
+        flag_ambiguous(est, res.theta, other.theta, delta)
     est.quality["seconds"] = time.perf_counter() - t0
     return est
+
+
+def flag_ambiguous(est, theta, other, delta: float) -> None:
+    """ERROR, values withheld: two payloads fit the window alike (output-error chi-squares
+    ``delta`` apart, at most :data:`AMBIGUITY_CHI2`); both are kept in ``quality``
+    (``best_mass``/``best_inertia``, ``alternative_mass``/``alternative_inertia``)."""
+    est.quality["best_mass"], est.quality["best_inertia"] = float(theta[0]), float(theta[1])
+    est.quality["alternative_mass"], est.quality["alternative_inertia"] = \
+        float(other[0]), float(other[1])
+    est.quality["alternative_delta_chi2"] = float(delta)
+    est.withhold(f"two payloads fit the window alike: ({theta[0]:.4g} kg, {theta[1]:.4g} kg m^2)"
+                 f" and ({other[0]:.4g} kg, {other[1]:.4g} kg m^2), output-error chi-squares "
+                 f"{delta:.3g} apart (< {AMBIGUITY_CHI2:g}): these sensors or this excitation "
+                 "do not determine the payload (a mode they do not see?)")
 
 
 def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, window) -> None:
