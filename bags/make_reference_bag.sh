@@ -10,12 +10,15 @@
 #
 #   bags/make_reference_bag.sh [OUT]      (default OUT: bags/paper_payload_change; must not exist)
 #
-# Environment: PYTHON (default python3), ROS_DOMAIN_ID (default 61).
+# Environment: PYTHON (default: the .venv that `make` creates, else python3), ROS_DOMAIN_ID
+# (default 61).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(dirname "$here")"
 out="${1:-$here/paper_payload_change}"
-py="${PYTHON:-python3}"
+default_py=python3
+[ -x "$root/.venv/bin/python" ] && default_py="$root/.venv/bin/python"
+py="${PYTHON:-$default_py}"
 params="$root/msg_configs/paper_full_states.yaml"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-61}" PAYLOAD_ID_DDS_LOOPBACK=1
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}" OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1

@@ -1324,9 +1324,13 @@ def bench_dds(plan: Plan, blas: int, workdir: Path, log: _Log) -> dict[str, Any]
 def _reference_bag() -> Path | None:
     import payload_id
 
-    bags = Path(payload_id.__file__).resolve().parent.parent / "bags"
-    metas = sorted(bags.glob("**/metadata.yaml")) if bags.is_dir() else []
-    return metas[0].parent if metas else None
+    # the source tree's bags/ (an editable install), else bags/ in the working directory (the
+    # clone a non-editable install was made from)
+    for bags in (Path(payload_id.__file__).resolve().parent.parent / "bags", Path("bags")):
+        metas = sorted(bags.glob("**/metadata.yaml")) if bags.is_dir() else []
+        if metas:
+            return metas[0].parent
+    return None
 
 
 def _generate_bag(path: Path, seconds: float, noise: float) -> Path:
@@ -2031,6 +2035,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         plan = Plan(**{**asdict(plan), "repeats": args.repeats})
     sections = [s for s in ("latency", "alternatives", "streaming", "replay")
                 if s not in (args.skip or [])]
+    if args.out is None:
+        args.out = str(Path("benchmarks") / "results" / ("quick" if args.quick else ""))
     result = run_benchmark(plan, Path(args.out), blas_threads=args.blas_threads,
                            sections=sections, bag=Path(args.bag) if args.bag else None,
                            verbose=not args.silent,
@@ -2050,9 +2056,10 @@ def register(subparsers) -> None:
                     "streaming over DDS and replay in one run; write bench.md and bench.json.")
     b.add_argument("--quick", action="store_true",
                    help="a tiny configuration (< 1 min) that exercises every section")
-    b.add_argument("--out", default=str(Path("benchmarks") / "results"),
-                   help="directory for bench.md, bench.json and the node logs "
-                        "(default benchmarks/results)")
+    b.add_argument("--out", default=None,
+                   help="directory for bench.md and bench.json (default benchmarks/results; "
+                        "with --quick benchmarks/results/quick, so that a quick run never "
+                        "replaces the committed full report)")
     b.add_argument("--repeats", type=int, default=None, help="timed calls per point")
     b.add_argument("--blas-threads", type=int, default=1,
                    help="BLAS threads (threadpoolctl in this process, OPENBLAS_NUM_THREADS for "

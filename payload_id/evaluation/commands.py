@@ -112,6 +112,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add ``accuracy`` and ``reproduce`` to the ``payload-id`` subcommands."""
+    from payload_id.evaluation.montecarlo import ALL_METHODS
+
     a = subparsers.add_parser(
         "accuracy", help="Monte Carlo accuracy of the modal stage and ML against the CRLB",
         description="Run payload_id.evaluation.accuracy.accuracy_report and print its tables "
@@ -144,7 +146,7 @@ def register(subparsers) -> None:
                    help="noise level (repeatable; default 1e-4, 0.01, 0.05; 0.05 is always run)")
     r.add_argument("--sensor-set", action="append", help="full and/or strain (default both)")
     r.add_argument("--method", action="append",
-                   help="methods (comma list; default paper,modal,ml,rls,apsa,batch_ls)")
+                   help="methods (comma list; default " + ",".join(ALL_METHODS) + ")")
     r.add_argument("--workers", type=int, default=2, choices=(1, 2),
                    help="worker processes for the Monte Carlo runs (default 2: both cores of the "
                         "machine; the results do not depend on it)")
