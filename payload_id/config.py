@@ -16,9 +16,12 @@ file means the same everywhere:
   any number of them: ``/**`` matches every node, ``/**/identifier`` an ``identifier`` in any
   namespace, while ``identifier`` matches ``/identifier`` only (not ``/arm1/identifier``).
 - **Precedence.** The matching entries are applied in the order they were created, so a later
-  entry wins: a node section of a params file beats a plain ``-p`` (the ``/**`` entry), whatever
-  their order on the command line. ``-p node:name:=value`` beats the file when the entry
-  ``node`` is new, i.e. after the file's sections (rclcpp issue 953 describes this rule).
+  entry wins. A plain ``-p`` writes into ``/**``: when a params file with a ``/**`` section (as
+  every shipped one) or an earlier ``-p`` created that entry first, the file's node sections,
+  created after it, beat the ``-p`` whatever its position on the command line; after a file
+  without a ``/**`` section the ``-p`` creates ``/**`` last and wins. ``-p node:name:=value``
+  beats the file when the entry ``node`` is new, i.e. after the file's sections (rclcpp issue
+  953 describes this rule).
 - **Values.** An unquoted scalar is a bool (``true``/``yes``/``on``/``y`` ... in rcl's
   spellings), else an integer if C ``strtoll(s, 0)`` reads all of it (``010`` is 8, ``0x10``
   16), else a double if ``strtod`` reads all of it (``1e-3``, ``inf``, ``.nan``), else a string;
@@ -115,7 +118,10 @@ def rcl_scalar(text: str, quoted: bool = False) -> bool | int | float | str:
     if _C_DEC_FLOAT.match(text):
         value = float(text)
     elif _C_HEX_FLOAT.match(text):
-        value = float.fromhex(text if "p" in text.lower() else text + "p0")
+        try:
+            value = float.fromhex(text if "p" in text.lower() else text + "p0")
+        except OverflowError:  # strtod: ERANGE
+            return text
     else:
         return text
     # strtod sets ERANGE on overflow and on underflow (below the smallest normal double): rcl

@@ -707,9 +707,11 @@ def test_rosbag2_message_compression_is_read(tmp_path: Path) -> None:
     reader = open_bag(path)
     with pytest.warns(BagWarning, match=r"1 message\(s\) could not be decompressed.*"
                                         r"/joint_states, log time 7 ns"):
-        got = list(reader.messages())
-    assert [m.cdr for m in got] == raws[:7] + raws[8:]
-    assert reader.report.lost_messages == 1
+        first = list(reader.messages())
+    for got in (first, list(reader.messages())):  # counted and warned once, however often read
+        assert [m.cdr for m in got] == raws[:7] + raws[8:]
+        assert reader.report.lost_messages == 1 and reader.report.messages == 19
+        assert sum("could not be decompressed" in p for p in reader.report.problems) == 1
 
 
 def test_a_topic_not_stored_as_cdr_is_named(tmp_path: Path) -> None:

@@ -109,6 +109,13 @@ def test_a_node_section_beats_a_plain_p_in_any_order(tmp_path) -> None:
                           ).parameters("identifier")["shared"] == 2.0
     assert parse_ros_args(["--ros-args", "-p", "shared:=2.0", "--params-file", str(path)]
                           ).parameters("identifier")["shared"] == 1.0
+    # a file without a /** section: the -p after it creates /** later, and wins
+    bare = tmp_path / "bare.yaml"
+    bare.write_text("identifier:\n  ros__parameters:\n    method: paper\n")
+    assert parse_ros_args(["--ros-args", "--params-file", str(bare), "-p", "method:=ml"]
+                          ).parameters("identifier")["method"] == "ml"
+    assert parse_ros_args(["--ros-args", "-p", "method:=ml", "--params-file", str(bare)]
+                          ).parameters("identifier")["method"] == "paper"
     prefixed = parse_ros_args(["--ros-args", "--params-file", str(path),
                                "-p", "identifier:method:=ml"])
     assert prefixed.parameters("identifier")["method"] == "ml"

@@ -605,3 +605,32 @@ def test_a_bag_whose_joint_state_schema_differs_is_decoded_with_its_schema(
     assert [(w.stamp_ns, w.mass, w.inertia) for w in res.windows] == [
         (1_800_000_000, samples["estimate"].mass, samples["estimate"].inertia)]
     assert any("schema of sensor_msgs/msg/JointState differs" in n for n in res.notes)
+
+
+def test_replay_resolves_the_params_file_and_ros_args_as_the_live_node(
+        samples: dict, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`replay --params-file F --ros-args -p ...` builds one rcl store, file first: a node
+    section of F beats a plain -p (as on the live node), a `-p identifier:...` beats F."""
+    bag = write_bag(tmp_path / "b", samples)
+    shipped = find_msg_config("paper_full_states.yaml").read_text()
+    params = tmp_path / "p.yaml"
+    params.write_text(shipped + "/**/identifier:\n  ros__parameters:\n    identification:\n"
+                      "      method: modal\n")
+    for extra, method in ((["-p", "identification.method:=ml"], "modal"),
+                          (["-p", "identifier:identification.method:=ml"], "ml")):
+        assert cli.main(["replay", str(bag), "--params-file", str(params), "--ros-args",
+                         *extra]) == 0
+        assert f"method {method}\n" in capsys.readouterr().out, extra
+
+
+def test_one_stale_message_does_not_start_a_timeline(samples: dict, tmp_path: Path) -> None:
+    """A single message stamped 1.4 s in the past is stale, not a restarted clock (the node
+    needs CLOCK_RESET_MESSAGES in a row): it is fed as it is and the window is kept."""
+    late = next(x.sample for x in samples["meas"]
+                if x.topic == "joint_states" and x.sample.stamp_ns >= 100_000_000)
+    bag = write_bag(tmp_path / "stale", samples, results=False,
+                    extra=[("joint_states", late.stamp_ns + 1_500_000_000, _cdr("joint_states",
+                                                                                 late))])
+    res = replay(bag)
+    assert res.timelines == [] and [w.stamp_ns for w in res.windows] == [1_800_000_000]
+    assert res.counters["duplicates"] == 1 and res.counters["clock_resets"] == 0

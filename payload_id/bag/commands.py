@@ -64,11 +64,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return _error(problem)
     try:
         ns = normalize_namespace(args.namespace or "")
-        overrides = (parse_ros_args(["--ros-args", *args.ros_args]).parameters("identifier", ns)
-                     if args.ros_args else {})
+        params_file = args.params_file
+        overrides: dict = {}
+        if args.ros_args:
+            # the params file and the --ros-args in one store, in that order, as the live
+            # node resolves them (rcl: a node section of the file beats a plain -p)
+            from payload_id.config import find_msg_config
+
+            files = ["--params-file", str(find_msg_config(params_file))] if params_file else []
+            overrides = parse_ros_args(["--ros-args", *files, *args.ros_args]).parameters(
+                "identifier", ns)
+            params_file = None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", BagWarning)
-            result = replay(args.bag, overrides, params_file=args.params_file,
+            result = replay(args.bag, overrides, params_file=params_file,
                             method=args.method, namespace=ns)
     except (BagError, ConfigError, ParameterError, RosArgsError, ValueError) as exc:
         return _error(str(exc))

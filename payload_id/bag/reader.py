@@ -608,6 +608,10 @@ class BagReader:
         self._default_store = typestore
         self._files: list[_McapFile] = []
         self._compression_mode = ""
+        #: messages whose per-message compression could not be undone: (file, record offset,
+        #: index) -> where and why; counted once in the report however often they are read
+        self._undecompressed: dict[tuple[int, int, int], str] = {}
+        self._undecompressed_problem: str | None = None
         try:
             self._open()
         except BaseException:
@@ -908,23 +912,31 @@ class BagReader:
                 if lo <= t < hi:
                     units.append((t, f.index, off, None))
         units.sort(key=lambda u: (u[0], u[1], u[2]))
-        undecompressed: list[str] = []  # messages skipped: where and why
+        before = len(self._undecompressed)
         try:
-            yield from self._merge(units, ids, wanted, lo, hi, topic_type, unzstd,
-                                   decoder, undecompressed)
+            yield from self._merge(units, ids, wanted, lo, hi, topic_type, unzstd, decoder)
         finally:
-            if undecompressed:
-                n = len(undecompressed)
-                self.report.lost_messages = (self.report.lost_messages or 0) + n
-                problem = (f"{n} message(s) could not be decompressed and were skipped "
-                           f"(metadata.yaml says per-message compression); first: "
-                           f"{undecompressed[0]}" + (f"; last: {undecompressed[-1]}" if n > 1
-                                                     else ""))
-                self.report.problems.append(problem)
-                warnings.warn(BagWarning(problem), stacklevel=2)
+            if len(self._undecompressed) > before:
+                self._report_undecompressed(len(self._undecompressed) - before)
 
-    def _merge(self, units, ids, wanted, lo, hi, topic_type, unzstd, decoder,
-               undecompressed: list[str]) -> Iterator[BagMessage]:
+    def _report_undecompressed(self, new: int) -> None:
+        """Count the newly found undecompressable messages as lost (not readable) and keep one
+        problem line for all of them."""
+        rep, bad = self.report, list(self._undecompressed.values())
+        rep.lost_messages = (rep.lost_messages or 0) + new
+        rep.messages -= new
+        if self._undecompressed_problem in rep.problems:
+            rep.problems.remove(self._undecompressed_problem)
+        n = len(bad)
+        problem = (f"{n} message(s) could not be decompressed and were skipped (metadata.yaml "
+                   f"says per-message compression); first: {bad[0]}"
+                   + (f"; last: {bad[-1]}" if n > 1 else ""))
+        rep.problems.append(problem)
+        self._undecompressed_problem = problem
+        warnings.warn(BagWarning(problem), stacklevel=3)
+
+    def _merge(self, units, ids, wanted, lo, hi, topic_type, unzstd, decoder
+               ) -> Iterator[BagMessage]:
         """The messages of ``units`` (chunks and loose records) merged into log-time order."""
         heap: list[tuple[int, int, int, int, BagMessage]] = []
         i = 0
@@ -952,9 +964,9 @@ class BagReader:
                         try:
                             data = unzstd(data)
                         except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and kin
-                            undecompressed.append(
-                                f"{f.path.name}: message {k} of the record at byte {off} "
-                                f"({ch.topic}, log time {m.log_time} ns): {exc}")
+                            self._undecompressed.setdefault(
+                                (fidx, off, k), f"{f.path.name}: message {k} of the record at "
+                                f"byte {off} ({ch.topic}, log time {m.log_time} ns): {exc}")
                             continue
                     bm = BagMessage(ch.topic, topic_type.get(ch.topic, ""), m.log_time, data,
                                     decoder)

@@ -55,6 +55,7 @@ import numpy as np
 
 from payload_id.bag.reader import BagMessage, BagReader, BagWarning, ReadReport, open_bag
 from payload_id.bag.writer import BagError, absolute_topic
+from payload_id.nodes.alignment import CLOCK_RESET_MESSAGES
 from payload_id.nodes.samples import (
     TOPIC_COVARIANCE,
     TOPIC_DIAGNOSTICS,
@@ -88,8 +89,9 @@ DEFAULT_PARAMS_FILE = "paper_full_states.yaml"
 DEFAULT_REORDER_WINDOW = 20_000
 _DIAG_NAME = "identifier: payload estimate"
 _GC_THRESHOLD = 100_000  # generation-0 threshold of the cyclic GC during a replay
-#: a measurement topic's header stamp this far below its newest (in arrival order) starts a
-#: new timeline (a simulator restarted while recording): far beyond any reordering
+#: a measurement topic's header stamps this far below its newest (in arrival order), in
+#: CLOCK_RESET_MESSAGES messages in a row (the node's rule), start a new timeline (a simulator
+#: restarted while recording): far beyond any reordering
 TIMELINE_JUMP_NS = 1_000_000_000
 _JOINT_STATE = TOPIC_TYPES[TOPIC_JOINT_STATES]
 
@@ -524,12 +526,13 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
     # Reorder buffer: collect up to 2 * window messages, sort (timsort: linear on the nearly
     # sorted input), feed the first window of them. A message is fed in stamp order unless
     # more than `window` messages with later stamps arrived before it.
-    # A stamp far below its topic's newest starts a new timeline: its messages are held until
-    # the other topic has started over too, then the old timeline is fed to its end and the
-    # held messages become the pending ones (sorting both timelines together would interleave
-    # them).
+    # CLOCK_RESET_MESSAGES stamps in a row far below their topic's newest start a new timeline
+    # (fewer are stale messages, fed as they are): its messages are held until the other topic
+    # has started over too, then the old timeline is fed to its end and the held messages become
+    # the pending ones (sorting both timelines together would interleave them).
     pending: list[tuple[int, int, int, StateSample]] = []
     held: list[tuple[int, int, int, StateSample]] | None = None
+    tentative: list[list[tuple[int, int, int, StateSample]]] = [[], []]
     newest: list[int | None] = [None, None]  # per topic, in arrival order
     jumped = [False, False]
     seq = 0
@@ -568,9 +571,10 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
             span_ns += last - first
         first, last = None, -1
         pending, held = held or [], None
+        for k in (0, 1):  # a topic that did not start over keeps its old newest stamp
+            if jumped[k]:
+                newest[k] = max((p[0] for p in pending if p[1] == k), default=None)
         jumped[:] = [False, False]
-        for k in (0, 1):
-            newest[k] = max((p[0] for p in pending if p[1] == k), default=None)
 
     # one codec per topic: each sees one layout, so every message takes the fast path
     decoders = (JointStateCodec().decode, JointStateCodec().decode) if fast else \
@@ -587,23 +591,34 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
                     result.skip(f"{msg.topic}: {type(exc).__name__}: {exc}", msg.log_time_ns)
                     continue
             stamp = sample.stamp_ns
-            top = newest[slot]
-            if not jumped[slot]:
-                if top is not None and stamp < top - TIMELINE_JUMP_NS:
-                    jumped[slot] = True
-                    if held is None:
-                        held = []
-                        result.timelines.append(msg.log_time_ns)
-                elif top is None or stamp > top:
-                    newest[slot] = stamp
+            item = (stamp, slot, seq, sample)
+            seq += 1
             if jumped[slot]:
-                held.append((stamp, slot, seq, sample))
-                seq += 1
-                if jumped[1 - slot] or len(held) >= 2 * window:
+                held.append(item)
+                if len(held) >= 2 * window:  # the other topic does not start over
                     new_timeline()
                 continue
-            pending.append((stamp, slot, seq, sample))
-            seq += 1
+            top = newest[slot]
+            if top is not None and stamp < top - TIMELINE_JUMP_NS:
+                run = tentative[slot]
+                run.append(item)
+                if len(run) < CLOCK_RESET_MESSAGES:
+                    continue
+                jumped[slot] = True
+                if held is None:
+                    held = []
+                    result.timelines.append(msg.log_time_ns)
+                held.extend(run)
+                tentative[slot] = []
+                if jumped[1 - slot]:
+                    new_timeline()
+                continue
+            if tentative[slot]:  # stale messages, not a new clock: fed as they are
+                pending.extend(tentative[slot])
+                tentative[slot] = []
+            if top is None or stamp > top:
+                newest[slot] = stamp
+            pending.append(item)
             if len(pending) >= 2 * window:
                 pending.sort()
                 feed(pending[:window])
@@ -626,6 +641,8 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
                     result.live_final = values
                 elif "window_end" in values and "status" in values:
                     result.live_status[d.stamp_ns] = values["status"]
+    for run in tentative:  # too few to be a new clock
+        pending.extend(run)
     if held is not None:  # only one topic started over
         new_timeline()
     pending.sort()

@@ -559,7 +559,7 @@ def forced_response_test(basis: WindowBasis, y: np.ndarray, fit: FrequencyFit,
 @dataclass(frozen=True)
 class FrequencyStageResult:
     """The payload, its covariance, the equations' chi-square and dof, the last pass's fit and
-    equations, the modes the subspace start found, the passes run (:class:`_PassCount`), the model's
+    equations, the modes the subspace start found, the number of passes run (every start's and trial's: :class:`_PassCount`), the model's
     frequencies at the payload, the forced-response test (:func:`forced_response_test`) and
     whether the last pass's frequencies settled (:func:`_settled`)."""
 

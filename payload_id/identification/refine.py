@@ -46,10 +46,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 import scipy.signal
-import scipy.stats
 
 from payload_id.identification.estimate import inverse_information
-from payload_id.identification.whiteness import (WHITENESS_ALPHA, WhitenessResult, fit_percent,
+from payload_id.identification.whiteness import (WHITENESS_ALPHA, WhitenessResult, fit_fraction,
                                                  nonwhite_channels, residual_whiteness)
 from payload_id.model.manipulator import ManipulatorModel, undamped_modes
 from payload_id.model.parameters import PlantParameters
@@ -217,9 +216,6 @@ class OutputErrorModel:
         return f + o @ np.asarray(x0, dtype=float)
 
 
-# --------------------------------------------------------------------------------------------
-# whiteness / model-mismatch test
-# --------------------------------------------------------------------------------------------
 # --------------------------------------------------------------------------------------------
 # the maximum-likelihood fit
 # --------------------------------------------------------------------------------------------
@@ -403,7 +399,7 @@ def fit_output_error(model: OutputErrorModel, u: np.ndarray, y: np.ndarray, thet
         cov = np.full((2, 2), np.inf)
         notes.append("singular Fisher information: the data do not determine both parameters")
     res = r.reshape(m_out, K) / w[:, None]
-    fit = fit_percent(res, y)
+    fit = fit_fraction(res, y)
     white = residual_whiteness(res, lags)
     return MLResult(theta, cov, x0, sd, res, fit, it, converged, float(r @ r), white,
                     time.perf_counter() - t_start, notes)
@@ -445,31 +441,39 @@ def identify_ml(window, config, start=None):
     if not all(math.isfinite(v) for v in starts[0]):
         est.flag(ERROR, "no start for the maximum-likelihood fit: " + "; ".join(start.reasons))
         return est
-    est.quality["modal_mass"], est.quality["modal_inertia"] = starts[0]
     est.quality["modal_seconds"] = float(start.quality.get("seconds", math.nan))
     model = output_error_model(config.plant, config.sensors, dt)
     init = str(option(config, "initial_state", "estimate"))
     if init not in ("estimate", "rest"):
         raise ValueError(f"options.initial_state must be 'estimate' or 'rest', got {init!r}")
     lags = int(option(config, "whiteness_lags", 20))
-    fits = []
+    fits, failures = [], []  # (fit, its start); (start, error)
     for th0 in starts:
         try:
-            fits.append(fit_output_error(model, window.tau, window.y, th0, lags=lags,
-                                         estimate_x0=(init == "estimate")))
+            fits.append((fit_output_error(model, window.tau, window.y, th0, lags=lags,
+                                          estimate_x0=(init == "estimate")), th0))
         except (np.linalg.LinAlgError, ValueError) as exc:
-            failure = exc
+            failures.append((th0, exc))
     if not fits:
-        est.flag(ERROR, f"maximum-likelihood fit failed: {failure}")
+        est.flag(ERROR, f"maximum-likelihood fit failed: {failures[0][1]}")
         return est
-    res, other, delta = fits[0], None, None
-    if len(fits) == 2 and np.max(np.abs(fits[1].theta / fits[0].theta - 1)) > 0.01:
-        w = 1.0 / fits[0].noise_sd
-        costs = [output_error_chi2(model, f.theta, window.tau, window.y, w) for f in fits]
-        res, other = (fits[0], fits[1]) if costs[0] <= costs[1] else (fits[1], fits[0])
+    (res, used), other, delta = fits[0], None, None
+    if len(fits) == 2 and np.max(np.abs(fits[1][0].theta / fits[0][0].theta - 1)) > 0.01:
+        w = 1.0 / fits[0][0].noise_sd
+        costs = [output_error_chi2(model, f.theta, window.tau, window.y, w) for f, _ in fits]
+        k = 0 if costs[0] <= costs[1] else 1
+        (res, used), other = fits[k], fits[1 - k][0].theta
         delta = abs(costs[1] - costs[0])
-        est.quality["alternative_mass"], est.quality["alternative_inertia"] = other.theta
-        est.quality["alternative_delta_chi2"] = delta
+    elif failures and len(starts) == 2:
+        # the other start of an ambiguous pair could not be refined: compare with it as it is
+        w = 1.0 / res.noise_sd
+        other = np.asarray(failures[0][0], float)
+        delta = output_error_chi2(model, other, window.tau, window.y, w) - \
+            output_error_chi2(model, res.theta, window.tau, window.y, w)
+    if other is not None:
+        est.quality["alternative_mass"], est.quality["alternative_inertia"] = other
+        est.quality["alternative_delta_chi2"] = abs(delta)
+    est.quality["modal_mass"], est.quality["modal_inertia"] = used
     theta = res.theta
     q = est.quality
     q["ml_iterations"] = float(res.iterations)
@@ -511,7 +515,11 @@ def identify_ml(window, config, start=None):
         if q.get("shift_from_modal_sd", 0.0) > smax:
             est.flag(WARN, f"the maximum-likelihood estimate moved {q['shift_from_modal_sd']:.3g} "
                      f"SD from the modal-stage start (model mismatch or a local minimum)")
-    if delta is not None and delta <= AMBIGUITY_CHI2 and math.isfinite(est.mass):
-        flag_ambiguous(est, theta, other.theta, delta)
+    if delta is not None and abs(delta) <= AMBIGUITY_CHI2 and math.isfinite(est.mass):
+        flag_ambiguous(est, theta, other, abs(delta))
+    elif delta is not None and delta < 0 and math.isfinite(est.mass):
+        est.withhold(f"the modal stage's other payload ({other[0]:.4g} kg, {other[1]:.4g} "
+                     f"kg m^2) fits better than the maximum-likelihood fit from it could reach "
+                     f"(chi-square {-delta:.3g} lower): the fit is in a local minimum")
     q["seconds"] = time.perf_counter() - t0
     return est

@@ -671,13 +671,13 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
                 local.append((float(r_c @ r_c), th_c))
                 if float(r_c @ r_c) < best_cost:
                     best_cost, theta, r, jac = float(r_c @ r_c), th_c, r_c, jac_c
-            alternative = next((th for c, th in local if th is not theta
-                                and c <= AMBIGUOUS_START_RATIO * best_cost
-                                and np.max(np.abs(th / theta - 1)) > 0.01), None)
             if theta is None:
                 raise ModalStageError(
                     "no payload start gives a finite fit (the residuals overflow: torque "
                     f"RMS {float(np.sqrt(np.mean(u**2))):.3g} N m or outputs out of range?)")
+            alternative = next((th for c, th in local if th is not theta
+                                and c <= AMBIGUOUS_START_RATIO * best_cost
+                                and np.max(np.abs(th / theta - 1)) > 0.01), None)
             prev = theta.copy()
         else:
             prev = theta.copy()

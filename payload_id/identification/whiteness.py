@@ -8,8 +8,8 @@ equations or unmodelled nonlinearity leaves coloured residuals. The statistic of
 
 is chi-square with L degrees of freedom for white noise; the test is Bonferroni-corrected over
 the channels, so a correct model raises it in about ``alpha`` of the windows whatever the
-number of channels. Used by the modal stage (its linear-fit residual) and the ML fit (its
-output-error residual).
+number of channels. Used by the ML fit on its output-error residual (the modal stage does
+not use it: its linear fit would flag the nonlinear plant, where its estimate is right).
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def residual_whiteness(residuals: np.ndarray, lags: int = 20) -> WhitenessResult
     return WhitenessResult(q, p, lags, np.max(np.abs(rho), axis=1))
 
 
-def fit_percent(residuals: np.ndarray, y: np.ndarray) -> np.ndarray:
+def fit_fraction(residuals: np.ndarray, y: np.ndarray) -> np.ndarray:
     """1 - |r_i| / |y_i - mean(y_i)| per channel (1 = perfect fit)."""
     yc = y - y.mean(axis=1, keepdims=True)
     return 1.0 - np.linalg.norm(residuals, axis=1) / np.maximum(np.linalg.norm(yc, axis=1), 1e-300)

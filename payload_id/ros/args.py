@@ -12,7 +12,7 @@ the rcl logging switches (``--enable-rosout-logs`` ...) and ``--log-config-file 
 and ignored. Anything else inside ``--ros-args`` is an error, as in rcl. Everything outside
 ``--ros-args`` sections is returned, in order, as the executable's own arguments. Parameters are
 resolved with rcl's rules (:mod:`payload_id.config`): in particular a node section of a params
-file beats a plain ``-p name:=value`` whatever their order.
+file that has a ``/**`` section beats a plain ``-p name:=value`` whatever their order.
 """
 from __future__ import annotations
 
