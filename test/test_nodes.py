@@ -369,3 +369,43 @@ def test_excitation_kinds_and_duration():
         assert np.std(taus[:400]) > 1.0, kind
         assert np.all(np.array(taus[402:]) == 0.0), kind  # off after 0.4 s
     assert not SimulatorNode({"duration": 0.0}).done  # forever
+
+
+# -- stream health (found by a review of the live path, 2026-12-14) ----------------------------
+def _diagnostics(pubs, status=None):
+    return [p.sample for p in pubs if p.topic == TOPIC_DIAGNOSTICS
+            and (status is None or dict(p.sample.values).get("status") == status)]
+
+
+def test_a_publisher_at_another_rate_is_named_while_it_runs() -> None:
+    """500 Hz stamps into a 1 kHz identifier: every sample was a gap and nothing was said until
+    the final 'no identification window completed'."""
+    steps = simulate({"linear": True, "duration": 6.0, "sample_rate": 500.0})
+    pubs = feed(IdentifierNode({"sample_rate": 1000.0}), in_order(steps))
+    (warn, *_) = _diagnostics(pubs, "RATE_MISMATCH")
+    assert warn.level == 1 and "step by 2 ms" in warn.message and "500 Hz" in warn.message
+    final = _diagnostics(pubs)[-1]
+    assert final.level == 1 and "stamp step 2 ms, sample_rate expects 1 ms" in final.message
+
+
+def test_topics_whose_stamps_stop_matching_are_named_and_the_final_report_says_so() -> None:
+    """joint_states jumps 10 s ahead at 3 s, link_states does not: 75 % of the messages went
+    unpaired with no diagnostic, and the final one said OK."""
+    steps = simulate({"linear": True, "duration": 12.0})
+    msgs = []
+    for joint, link, _, _ in steps:
+        if joint.stamp_ns >= 3_000_000_000:
+            joint = dataclasses.replace(joint, stamp_ns=joint.stamp_ns + 10_000_000_000)
+        msgs += [(TOPIC_JOINT_STATES, joint), (TOPIC_LINK_STATES, link)]
+    node = IdentifierNode({})
+    pubs = feed(node, msgs)
+    (warn, *_) = _diagnostics(pubs, "UNPAIRED")
+    assert warn.level == 1 and "stamps do not match" in warn.message and "10 s apart" in warn.message
+    final = _diagnostics(pubs)[-1]
+    assert final.level == 1 and f"{node.counters.unpaired} of 24000 messages unpaired" in final.message
+    assert node.counters.unpaired >= 17000
+
+
+def test_era_sizes_that_cannot_fit_the_window_stop_the_node_at_start() -> None:
+    with pytest.raises(ParameterError, match="identification.era_alpha.*2002 samples do not fit"):
+        IdentifierNode({"identification.era_alpha": 1000, "identification.era_beta": 1000})

@@ -219,12 +219,14 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
                  f" value(s) in " + "; ".join(where))
         return None
     p = config.observer_order_used if observer else 1
-    need = p + 1 + (1 + p * (1 + len(config.sensors)))
-    need = max(need, config.era_alpha + config.era_beta + 2)
+    need_okid = p + 1 + (1 + p * (1 + len(config.sensors)))
+    need_era = config.era_alpha + config.era_beta + 2
+    need = max(need_okid, need_era)
     if K < need:
-        est.flag(ERROR, f"too few samples: {K} < {need} needed"
-                 + (f" for observer order {p} with {len(config.sensors)} outputs" if observer
-                    else ""))
+        why = (f"era_alpha + era_beta + 2 = {config.era_alpha} + {config.era_beta} + 2"
+               if need_era >= need_okid else
+               f"observer order {p} with {len(config.sensors)} outputs")
+        est.flag(ERROR, f"too few samples: {K} < {need} needed for {why}")
         return None
     dts = np.diff(window.t)
     dt = sample_interval(window.t)

@@ -159,6 +159,10 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
+#: gaps in a row with one and the same stamp step that mean the publisher runs at another rate
+RATE_MISMATCH_STEPS = 50
+
+
 class IdentifierNode:
     """Node logic of the identifier. ``params``: flat dotted names -> raw values; raises
     :class:`~payload_id.nodes.params.ParameterError` naming the parameter."""
@@ -181,6 +185,12 @@ class IdentifierNode:
         if self.window_samples < 2:
             raise ParameterError("window", f"{p['window']} s is fewer than 2 samples at "
                                            f"{rate} Hz")
+        era_need = self.config.era_alpha + self.config.era_beta + 2
+        if self.window_samples < era_need:
+            raise ParameterError("identification.era_alpha", (
+                f"era_alpha + era_beta + 2 = {era_need} samples do not fit in the window "
+                f"({self.window_samples} samples): every window would fail; lower "
+                "identification.era_alpha/era_beta or lengthen window"))
         slowest = _slowest_period(self.config, p["nominal_payload_mass"],
                                   p["nominal_payload_inertia"])
         if p["window"] < slowest:
@@ -224,6 +234,12 @@ class IdentifierNode:
         # hop state
         self._due: int | None = None
         self._reject_diag_stamp: int | None = None
+        # stream health: a constant wrong stamp step (sample_rate mismatch), unpaired streams
+        self._newest: list[int | None] = [None, None]  # newest stamp per topic
+        self._odd_step: tuple[int, int] = (0, 0)  # (step [ns], consecutive gaps of that step)
+        self.rate_mismatch_ns: int | None = None  # the publisher's step, once seen
+        self._unpaired_reported = 0
+        self._health_diag_stamp: int | None = None
         # background identification: FIFO of (future, window end, window start)
         self.background: bool = p["background"]
         self._executor: ThreadPoolExecutor | None = None
@@ -249,7 +265,12 @@ class IdentifierNode:
             self.last_rejection = reason
             self._rejection_diagnostic(int(sample.stamp_ns), reason)
         else:
+            s = int(sample.stamp_ns)
+            if self._newest[slot] is None or s > self._newest[slot]:
+                self._newest[slot] = s
             self.pairer.add(slot, sample)
+            if c.unpaired - self._unpaired_reported >= self.window_samples:
+                self._unpaired_diagnostic(s)
         if not self._out:
             return []
         out, self._out = self._out, []
@@ -282,6 +303,10 @@ class IdentifierNode:
             msg = (f"final: {c.windows} window(s), {c.estimates} estimate(s), "
                    f"{c.dropped_windows} dropped; last "
                    + (self._summary(last) if last is not None else "window failed"))
+        health = self._health_summary()
+        if health:
+            level = max(level, 1)
+            msg += f"; input lost: {health}"
         stamp = self._last_stamp if self._last_stamp is not None else 0
         values = [("final", "true")] + self._counter_values()
         if self.last_estimate is not None:
@@ -321,6 +346,7 @@ class IdentifierNode:
             if abs(step - self.dt_ns) > self._tol_ns:
                 c.gaps += 1
                 c.missing_samples += max(0, int(round(step / self.dt_ns)) - 1)
+                self._check_step(stamp, step)
                 self._split()
                 if step > self._horizon_ns:  # a long silence: a new hop schedule, not a
                     self._due = None          # dropped window per missed hop
@@ -455,6 +481,57 @@ class IdentifierNode:
                      ("latency_ms", f"{latency_ms:.3f}")] + self._counter_values())
         out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(end, level, self._summary(est),
                                                              values)))
+
+    def _health_due(self, stamp: int) -> bool:
+        """Stream-health WARNs: the first, then at most once per ``buffer`` of message time."""
+        last = self._health_diag_stamp
+        if last is not None and abs(stamp - last) < self._quiet_ns:
+            return False
+        self._health_diag_stamp = stamp
+        return True
+
+    def _check_step(self, stamp: int, step: int) -> None:
+        """RATE_MISMATCH_STEPS gaps in a row of one and the same step: the publisher's rate is
+        not ``sample_rate`` (every sample starts a new run, no window can form)."""
+        prev, n = self._odd_step
+        n = n + 1 if abs(step - prev) <= self._tol_ns else 1
+        self._odd_step = (step, n)
+        if n < RATE_MISMATCH_STEPS:
+            return
+        self.rate_mismatch_ns = step
+        if self._health_due(stamp):
+            self._out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(
+                stamp, 1, f"the stamps step by {step * 1e-6:.6g} ms, but sample_rate "
+                f"{self.rate:g} Hz expects {self.dt_ns * 1e-6:.6g} ms: every sample starts a new "
+                f"run and no window can form (set sample_rate to the publisher's "
+                f"{1e9 / step:.6g} Hz?)", [("status", "RATE_MISMATCH")] + self._counter_values())))
+
+    def _unpaired_diagnostic(self, stamp: int) -> None:
+        """WARN when a window's worth of messages more found no partner on the other topic."""
+        c = self.counters
+        if not self._health_due(stamp):
+            return
+        self._unpaired_reported = c.unpaired
+        j, k = self._newest
+        apart = (f"; newest joint_states stamp {j * 1e-9:.6g} s, link_states {k * 1e-9:.6g} s "
+                 f"({abs(j - k) * 1e-9:.3g} s apart)") if j is not None and k is not None else ""
+        self._out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(
+            stamp, 1, f"{c.unpaired} message(s) dropped unpaired: joint_states and link_states "
+            f"stamps do not match{apart} (two clocks, a restarted publisher, or a topic "
+            "stopped?)", [("status", "UNPAIRED")] + self._counter_values())))
+
+    def _health_summary(self) -> str:
+        """What the final diagnostic adds when data were lost to stream problems."""
+        c = self.counters
+        received = c.received_joint + c.received_link
+        parts = []
+        if received and c.unpaired > 0.01 * received:
+            parts.append(f"{c.unpaired} of {received} messages unpaired (the topics' stamps did "
+                         "not match)")
+        if self.rate_mismatch_ns is not None:
+            parts.append(f"stamp step {self.rate_mismatch_ns * 1e-6:.6g} ms, sample_rate expects "
+                         f"{self.dt_ns * 1e-6:.6g} ms")
+        return "; ".join(parts)
 
     def _rejection_diagnostic(self, stamp: int, reason: str) -> None:
         """ERROR diagnostic for a rejected message: the first, then at most once per hop."""
