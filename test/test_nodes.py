@@ -388,6 +388,16 @@ def test_a_publisher_at_another_rate_is_named_while_it_runs() -> None:
     assert final.level == 1 and "stamp step 2 ms, sample_rate expects 1 ms" in final.message
 
 
+def test_lost_messages_are_not_taken_for_another_rate() -> None:
+    """Every 10th sample lost: the gaps all have the 2 ms step, but regular steps lie between
+    them, so this is loss (counted), not a publisher at 500 Hz."""
+    steps = simulate({"linear": True, "duration": 6.0})
+    kept = [s for k, s in enumerate(steps) if k % 10 != 5]
+    pubs = feed(IdentifierNode({}), in_order(kept))
+    assert not _diagnostics(pubs, "RATE_MISMATCH")
+    assert "stamp step" not in _diagnostics(pubs)[-1].message
+
+
 def test_topics_whose_stamps_stop_matching_are_named_and_the_final_report_says_so() -> None:
     """joint_states jumps 10 s ahead at 3 s, link_states does not: 75 % of the messages went
     unpaired with no diagnostic, and the final one said OK."""

@@ -350,6 +350,8 @@ class IdentifierNode:
                 self._split()
                 if step > self._horizon_ns:  # a long silence: a new hop schedule, not a
                     self._due = None          # dropped window per missed hop
+            elif self._odd_step[1]:
+                self._odd_step = (0, 0)  # a regular step: lost messages, not another rate
         if not ok:  # stamp received twice on one topic
             self._split()
             return
