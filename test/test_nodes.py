@@ -410,7 +410,7 @@ def test_topics_whose_stamps_stop_matching_are_named_and_the_final_report_says_s
     node = IdentifierNode({})
     pubs = feed(node, msgs)
     (warn, *_) = _diagnostics(pubs, "UNPAIRED")
-    assert warn.level == 1 and "stamps do not match" in warn.message and "10 s apart" in warn.message
+    assert warn.level == 1 and "never arrived" in warn.message and "10 s apart" in warn.message
     final = _diagnostics(pubs)[-1]
     assert final.level == 1 and f"{node.counters.unpaired} of 24000 messages unpaired" in final.message
     assert node.counters.unpaired >= 17000

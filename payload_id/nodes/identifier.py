@@ -518,9 +518,10 @@ class IdentifierNode:
         apart = (f"; newest joint_states stamp {j * 1e-9:.6g} s, link_states {k * 1e-9:.6g} s "
                  f"({abs(j - k) * 1e-9:.3g} s apart)") if j is not None and k is not None else ""
         self._out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(
-            stamp, 1, f"{c.unpaired} message(s) dropped unpaired: joint_states and link_states "
-            f"stamps do not match{apart} (two clocks, a restarted publisher, or a topic "
-            "stopped?)", [("status", "UNPAIRED")] + self._counter_values())))
+            stamp, 1, f"{c.unpaired} message(s) dropped unpaired: their partner on the other "
+            f"topic never arrived{apart} (messages lost, the topics' stamps from two clocks, a "
+            "restarted publisher, or a topic stopped?)",
+            [("status", "UNPAIRED")] + self._counter_values())))
 
     def _health_summary(self) -> str:
         """What the final diagnostic adds when data were lost to stream problems."""
@@ -528,8 +529,8 @@ class IdentifierNode:
         received = c.received_joint + c.received_link
         parts = []
         if received and c.unpaired > 0.01 * received:
-            parts.append(f"{c.unpaired} of {received} messages unpaired (the topics' stamps did "
-                         "not match)")
+            parts.append(f"{c.unpaired} of {received} messages unpaired (their partner on the "
+                         "other topic never arrived)")
         if self.rate_mismatch_ns is not None:
             parts.append(f"stamp step {self.rate_mismatch_ns * 1e-6:.6g} ms, sample_rate expects "
                          f"{self.dt_ns * 1e-6:.6g} ms")
