@@ -311,16 +311,6 @@ def load_params_file(path: str | Path, node_name: str, namespace: str = "") -> d
     return store.for_node(node_name, namespace)
 
 
-def has_section(path: str | Path, node_name: str, namespace: str = "") -> bool:
-    """True if the params file has an entry for the node itself (not only ``/**``)."""
-    store = ParameterStore()
-    try:
-        store.read_file(path)
-    except ConfigError:
-        return False
-    return store.has_node_entry(node_name, namespace)
-
-
 def check_sensor_consistency(simulator: dict[str, Any], identifier: dict[str, Any]) -> None:
     """Raise :class:`ParameterError` naming the first ``sensors.*`` parameter on which the
     simulator's and the identifier's parameters (flat, from the same params files) disagree:

@@ -263,13 +263,16 @@ def _projected(model: OutputErrorModel, theta, u, y, w, physical: bool = False):
     return r, xm
 
 
-def output_error_chi2(model: OutputErrorModel, theta, u: np.ndarray, y: np.ndarray,
-                      w: np.ndarray) -> float:
-    """|P_perp W (y - F(theta))|^2: the weighted output-error residual energy at payload
-    ``theta`` with the initial state fitted (``w``: 1 / noise SD per channel), the statistic
-    that compares two payloads on the same window (a chi-square difference)."""
-    r, _ = _projected(model, np.asarray(theta, float), u, y, w)
-    return float(r @ r)
+def chi2_difference(model: OutputErrorModel, theta, other, u: np.ndarray, y: np.ndarray,
+                    w: np.ndarray) -> float:
+    """How much worse payload ``other`` fits the window than ``theta`` (negative: better):
+    the difference of |P_perp W (y - F)|^2, the weighted output-error residual energies with
+    the initial state fitted (``w``: 1 / noise SD per channel), a chi-square difference."""
+    def chi2(th) -> float:
+        r, _ = _projected(model, np.asarray(th, float), u, y, w)
+        return float(r @ r)
+
+    return chi2(other) - chi2(theta)
 
 
 def _jacobian(model, theta, u, y, w, r0=None, rel_step=1e-6):
@@ -423,7 +426,7 @@ def identify_ml(window, config, start=None):
     from payload_id.identification.pipeline import check_window
     from payload_id.identification.robust import (AMBIGUITY_CHI2, flag_ambiguous,
                                                   identify_modal, model_modes, option,
-                                                  output_error_model)
+                                                  output_error_model, record_alternative)
 
     t0 = time.perf_counter()
     est = Estimate(method="ml")
@@ -459,20 +462,17 @@ def identify_ml(window, config, start=None):
         return est
     (res, used), other, delta = fits[0], None, None
     if len(fits) == 2 and np.max(np.abs(fits[1][0].theta / fits[0][0].theta - 1)) > 0.01:
-        w = 1.0 / fits[0][0].noise_sd
-        costs = [output_error_chi2(model, f.theta, window.tau, window.y, w) for f, _ in fits]
-        k = 0 if costs[0] <= costs[1] else 1
-        (res, used), other = fits[k], fits[1 - k][0].theta
-        delta = abs(costs[1] - costs[0])
+        delta = chi2_difference(model, fits[0][0].theta, fits[1][0].theta, window.tau,
+                                window.y, 1.0 / fits[0][0].noise_sd)
+        k = 0 if delta >= 0 else 1
+        (res, used), other, delta = fits[k], fits[1 - k][0].theta, abs(delta)
     elif failures and len(starts) == 2:
         # the other start of an ambiguous pair could not be refined: compare with it as it is
-        w = 1.0 / res.noise_sd
         other = np.asarray(failures[0][0], float)
-        delta = output_error_chi2(model, other, window.tau, window.y, w) - \
-            output_error_chi2(model, res.theta, window.tau, window.y, w)
+        delta = chi2_difference(model, res.theta, other, window.tau, window.y,
+                                1.0 / res.noise_sd)
     if other is not None:
-        est.quality["alternative_mass"], est.quality["alternative_inertia"] = other
-        est.quality["alternative_delta_chi2"] = abs(delta)
+        record_alternative(est, other, abs(delta))
     est.quality["modal_mass"], est.quality["modal_inertia"] = used
     theta = res.theta
     q = est.quality

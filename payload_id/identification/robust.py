@@ -65,7 +65,7 @@ import scipy.optimize
 import scipy.signal
 
 from payload_id.identification.estimate import inverse_information
-from payload_id.identification.refine import OutputErrorModel, _lfilter, output_error_chi2
+from payload_id.identification.refine import OutputErrorModel, _lfilter, chi2_difference
 
 
 # --------------------------------------------------------------------------------------------
@@ -910,13 +910,12 @@ def identify_modal(window, config, checked_dt: float | None = None):
             other = None
     delta = None
     if other is not None and np.max(np.abs(other.theta / res.theta - 1)) > 0.01:
-        w = 1.0 / res.noise_sd
-        costs = [output_error_chi2(model, r.theta, window.tau, window.y, w) for r in (res, other)]
-        if costs[1] < costs[0]:  # the other start fits the data better: it is the estimate
+        delta = chi2_difference(model, res.theta, other.theta, window.tau, window.y,
+                                1.0 / res.noise_sd)
+        if delta < 0:  # the other start fits the data better: it is the estimate
             res, other = other, res
-        delta = abs(costs[1] - costs[0])
-        est.quality["alternative_mass"], est.quality["alternative_inertia"] = other.theta
-        est.quality["alternative_delta_chi2"] = delta
+        delta = abs(delta)
+        record_alternative(est, other.theta, delta)
     _fill_modal(est, res, model, config, window)
     if delta is not None and delta <= AMBIGUITY_CHI2 and math.isfinite(est.mass):
         flag_ambiguous(est, res.theta, other.theta, delta)
@@ -924,14 +923,19 @@ def identify_modal(window, config, checked_dt: float | None = None):
     return est
 
 
-def flag_ambiguous(est, theta, other, delta: float) -> None:
-    """ERROR, values withheld: two payloads fit the window alike (output-error chi-squares
-    ``delta`` apart, at most :data:`AMBIGUITY_CHI2`); both are kept in ``quality``
-    (``best_mass``/``best_inertia``, ``alternative_mass``/``alternative_inertia``)."""
-    est.quality["best_mass"], est.quality["best_inertia"] = float(theta[0]), float(theta[1])
+def record_alternative(est, other, delta: float) -> None:
+    """The other payload that was tried and how much worse it fits (chi-square ``delta``)."""
     est.quality["alternative_mass"], est.quality["alternative_inertia"] = \
         float(other[0]), float(other[1])
     est.quality["alternative_delta_chi2"] = float(delta)
+
+
+def flag_ambiguous(est, theta, other, delta: float) -> None:
+    """ERROR, values withheld: two payloads fit the window alike (output-error chi-squares
+    ``delta`` apart, at most :data:`AMBIGUITY_CHI2`); both are kept in ``quality``
+    (``best_mass``/``best_inertia``, and :func:`record_alternative`'s keys)."""
+    est.quality["best_mass"], est.quality["best_inertia"] = float(theta[0]), float(theta[1])
+    record_alternative(est, other, delta)
     est.withhold(f"two payloads fit the window alike: ({theta[0]:.4g} kg, {theta[1]:.4g} kg m^2)"
                  f" and ({other[0]:.4g} kg, {other[1]:.4g} kg m^2), output-error chi-squares "
                  f"{delta:.3g} apart (< {AMBIGUITY_CHI2:g}): these sensors or this excitation "

@@ -127,18 +127,17 @@ def _check_sensor_sets(parsed: Any, own: str) -> None:
     ``own``: this executable's built-in node name; its name and namespace on the command line
     (``-r __node:=``, ``-r __ns:=``) apply to it, the other node is looked up by its built-in
     name in the same namespace."""
-    from payload_id.config import check_sensor_consistency, has_section
-    from payload_id.ros.args import ParamsFile
+    from payload_id.config import check_sensor_consistency
 
-    files = [s.path for s in parsed.parameter_sources if isinstance(s, ParamsFile)]
     me = parsed.node_name(own)
     ns = parsed.namespace("", me)
     other = "identifier" if own == "simulator" else "simulator"
     names = {own: me, other: other}
-    if not all(any(has_section(f, n, ns) for f in files) for n in names.values()):
+    store = parsed.parameter_store()  # the files are read once
+    if not all(store.has_node_entry(n, ns) for n in names.values()):
         return
-    check_sensor_consistency(parsed.parameters(names["simulator"], ns),
-                             parsed.parameters(names["identifier"], ns))
+    check_sensor_consistency(store.for_node(names["simulator"], ns),
+                             store.for_node(names["identifier"], ns))
 
 
 def _watch_parent(env_value: str | None) -> None:
