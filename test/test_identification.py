@@ -471,3 +471,45 @@ def test_ml_keeps_the_ambiguity_when_one_start_cannot_be_fitted(monkeypatch) -> 
     assert len(calls) == 2
     assert est.status == ERROR and "two payloads fit the window alike" in est.reasons[-1]
     assert est.quality["modal_mass"] == calls[1][0]  # the start the fit came from
+
+
+STRAIN_ONLY = SensorSet(tuple(SensorChannel(f"strain_{k}", "strain", position=x)
+                              for k, x in enumerate((0.1, 0.4, 0.7), start=1)))
+
+
+def test_output_error_criterion_is_smooth_when_a_mode_is_not_seen() -> None:
+    """Strain gauges do not see the rigid mode: its free-response columns are rounding (1e-31).
+    Normalised to unit length they had been random vectors fitted to the noise, the criterion
+    jittered by ~1-3 chi-square units from one payload to the next and the ML stopped at the
+    modal start (97.96, 207.3), 44 chi-square units above the truth's; now it goes on."""
+    from payload_id.identification.refine import _projected, fit_output_error
+    from payload_id.identification.robust import output_error_model
+
+    rec, w = _reduced(STRAIN_ONLY, 0.05, 3)
+    model = output_error_model(PAPER_PLANT, STRAIN_ONLY, 1e-3)
+    sd = 0.05 * np.sqrt(np.mean(rec.y**2, axis=1))
+    start, truth = np.array([97.96, 207.27]), np.array([100.0, 200.0])
+    chi2 = []
+    for a in np.linspace(0.02, 0.03, 11):
+        r, _ = _projected(model, start + a * (truth - start), rec.tau, w.y, 1.0 / sd)
+        chi2.append(float(r @ r))
+    # a smooth criterion: second differences far below one chi-square unit (they had been 3)
+    assert np.abs(np.diff(chi2, 2)).max() < 0.05, np.diff(chi2, 2)
+    fit = fit_output_error(model, rec.tau, w.y, start, sd)
+    z = (fit.theta - truth) / np.sqrt(np.diag(fit.covariance))
+    assert np.abs(z).max() < 4, (fit.theta, z)
+    assert fit.iterations > 1
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_strain_gauges_alone_reach_the_truth(seed) -> None:
+    """Three strain gauges without joint sensors, the sine, 5 % noise: the modal stage's
+    minimum-distance criterion had fitted the rigid mode's rounding-level amplitude columns as
+    random unit vectors and settled at about (97.3, 209) (seed 1: WARN misfit; seed 3: OK,
+    139 SD off); the ML started there and stayed."""
+    _, w = _reduced(STRAIN_ONLY, 0.05, seed)
+    for method in ("modal", "ml"):
+        est = identify(w, IdentifierConfig(PAPER_PLANT, STRAIN_ONLY, method=method))
+        assert est.status == OK, (method, est.reasons)
+        z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
+        assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)

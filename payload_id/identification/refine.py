@@ -238,6 +238,11 @@ class MLResult:
     notes: list[str] = field(default_factory=list)
 
 
+#: a free-response column below this fraction of the largest (weighted) is rounding: the sensors
+#: do not see that mode's initial state
+SEEN_COLUMN = 1e-12
+
+
 def _projected(model: OutputErrorModel, theta, u, y, w, physical: bool = False):
     """P_perp W (y - F) flattened and the initial state (modal coordinates, or physical
     [dq; dq'] with ``physical=True``) that minimises the weighted error for this theta."""
@@ -246,9 +251,13 @@ def _projected(model: OutputErrorModel, theta, u, y, w, physical: bool = False):
     ow = (o * w[:, None, None]).reshape(-1, o.shape[2])
     # normal equations with column scaling (the free-response columns are nearly orthogonal;
     # a QR of the tall matrix costs 10-100 times more and is not needed for this conditioning)
+    # a mode the sensors do not see (the rigid mode for strain gauges) has columns of rounding
+    # (1e-31): normalised, they would be random unit vectors, fitted to the noise, and make the
+    # criterion jitter by ~1 chi-square unit from one payload to the next (the ML then stopped
+    # at a rounding "minimum" 44 chi-square units above the truth's); they are left out
     scale = np.sqrt(np.einsum("ij,ij->j", ow, ow))
-    scale = np.where(scale > 0, scale, 1.0)
-    os_ = ow / scale
+    seen = scale > SEEN_COLUMN * scale.max()
+    os_ = ow / scale if seen.all() else ow[:, seen] / scale[seen]
     gram = os_.T @ os_
     rhs = os_.T @ z
     try:
@@ -256,7 +265,8 @@ def _projected(model: OutputErrorModel, theta, u, y, w, physical: bool = False):
     except (np.linalg.LinAlgError, ValueError):
         c = np.linalg.lstsq(os_, z, rcond=None)[0]
     r = z - os_ @ c
-    xm = c / scale
+    xm = np.zeros(ow.shape[1])
+    xm[seen] = c / scale[seen]
     if physical:
         _, v, _ = model.modes(theta)
         xm = scipy.linalg.block_diag(v, v) @ xm

@@ -65,7 +65,8 @@ import scipy.optimize
 import scipy.signal
 
 from payload_id.identification.estimate import inverse_information
-from payload_id.identification.refine import OutputErrorModel, _lfilter, chi2_difference
+from payload_id.identification.refine import (SEEN_COLUMN, OutputErrorModel, _lfilter,
+                                             chi2_difference)
 
 
 # --------------------------------------------------------------------------------------------
@@ -390,7 +391,9 @@ def _md_residual_batch(pred: _Predictor, red: _Reduced, w: np.ndarray, thetas,
     A2 = A.reshape(nbatch, -1, A.shape[3])
     c2 = c.reshape(nbatch, -1)
     sc = np.sqrt(np.einsum("kij,kij->kj", A2, A2))
-    sc = np.where(sc > 0, sc, 1.0)
+    # an amplitude no channel sees (the rigid mode's for strain gauges) has columns of rounding:
+    # left out (scale inf: column 0, amplitude 0), not normalised into a random unit vector
+    sc = np.where(sc > SEEN_COLUMN * sc.max(axis=1, keepdims=True), sc, np.inf)
     As = A2 / sc[:, None, :]
     gram = np.einsum("kia,kib->kab", As, As) + 1e-13 * np.eye(As.shape[2])[None]
     rhs = np.einsum("kia,ki->ka", As, c2)
