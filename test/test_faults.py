@@ -373,11 +373,16 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path
             assert all(w.status == "ERROR" and "excitation too weak" in "; ".join(w.reasons)
                        for w in res.windows)
         else:
-            # WARN estimates are published, ERROR ones withheld (the frequency method, which
-            # needs two modes, may find only one here)
+            # WARN estimates are published, ERROR ones withheld: the frequency method, which
+            # needs two modes, may find only one here, and the modal stage (ml starts from it)
+            # withholds a window where mode 1 is not seen above the noise (seed 1: the first
+            # window, chi-square 37 on 12 dof where noise alone reaches 47 with probability
+            # 1e-3 somewhere in the band)
             warned = sum(d.level == 1 for d in est_diags)
             assert len(published(pubs)) == warned
-            assert method == "frequency" or warned == len(est_diags)
+            assert method == "frequency" or warned >= 1
+            assert all(method == "frequency" or "not seen above the noise" in d.message
+                       for d in est_diags if d.level == 2), [d.message for d in est_diags]
             node, pubs = run_node(messages(_with_absolute_noise(weak, reference)),
                                   **{"identification.method": method, "publish_warn": False})
             assert published(pubs) == [] and node.counters.warnings == warned

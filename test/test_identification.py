@@ -513,3 +513,49 @@ def test_strain_gauges_alone_reach_the_truth(seed) -> None:
         assert est.status == OK, (method, est.reasons)
         z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
         assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)
+
+
+def test_a_mode_not_seen_above_the_noise_is_an_error() -> None:
+    """An encoder alone at 5 %: the best frequency in mode 1's band is noise (95 rad/s against
+    the true 29.4) and 5 of 10 seeds had been OK at about (330, 2), 60 SD off; the mode must
+    lower the residual by more than noise alone would anywhere in the band."""
+    _, w = _reduced(ENCODER_ONLY, 0.05, 0)
+    for method in ("modal", "ml"):
+        est = identify(w, IdentifierConfig(PAPER_PLANT, ENCODER_ONLY, method=method))
+        assert est.status == ERROR and math.isnan(est.mass), (method, est.mass)
+        assert "flexible mode 1 is not seen above the noise" in est.reasons[-1], est.reasons
+    # the paper's window with its sensors: seen by orders of magnitude
+    sensors = strain_gauge_sensors()
+    rec, w = _reduced(sensors, 0.05, 0)
+    est = identify(w, IdentifierConfig(PAPER_PLANT, sensors, method="modal"))
+    assert est.status == OK
+    assert est.quality["mode_detection_chi2"] > 100 * est.quality["mode_detection_limit"]
+
+
+def test_mode_detection_limit_holds_for_noise_alone() -> None:
+    """The detection limit is what white noise exceeds with probability 1e-3 somewhere in the
+    band: outputs of noise alone, the frequency searched over the band as the stage does (one
+    trial per half Fourier bin), exceed it in none of 20 windows, and at one frequency D
+    averages about its dof (at most 4 per channel)."""
+    from payload_id.identification.robust import (_omega_band, mode_detection,
+                                                  output_error_model)
+
+    model = output_error_model(PAPER_PLANT, ENCODER_ONLY, 1e-3)
+    rec = simulate(ManipulatorModel(PAPER_PLANT), ENCODER_ONLY, PaperBurst(), 1.8, 1e-3)
+    band = _omega_band(model, 1, 2.0)
+    om = model.frequencies((100.0, 200.0)).copy()
+    grid = np.arange(band[0] + 1.0, band[1], np.pi / 1.8)
+    rng = np.random.default_rng(7)
+    best, fixed = [], []
+    for _ in range(20):
+        y = rng.standard_normal((1, rec.tau.size))
+        ds = []
+        for w1 in grid[::3]:
+            om[1] = w1
+            d, limit, dof = mode_detection(model, rec.tau, y, 1, om, [1, 2], [0, 1, 2], False,
+                                           band, {})
+            ds.append(d)
+        best.append(max(ds))
+        fixed.append(ds[0])
+    assert max(best) < limit, (max(best), limit)
+    assert 1.0 < np.mean(fixed) < 1.5 * dof, np.mean(fixed)

@@ -64,7 +64,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from payload_id.identification.estimate import inverse_information
+from payload_id.identification.estimate import WEAK, inverse_information
 from payload_id.identification.refine import (SEEN_COLUMN, OutputErrorModel, _lfilter,
                                              chi2_difference)
 
@@ -495,6 +495,8 @@ class ModalStageResult:
     #: AMBIGUOUS_START_RATIO of the best's): the payload may not be determined (see
     #: :func:`identify_modal`)
     alternative: np.ndarray | None = None
+    #: :func:`mode_detection` on the last pass's basis (D, limit, dof)
+    detection: tuple[float, float, int] = (math.nan, math.nan, 0)
 
     @property
     def misfit_z(self) -> float:
@@ -513,6 +515,11 @@ AMBIGUOUS_START_RATIO = 1.5
 #: two payloads whose output-error chi-squares differ by less than this (chi-square, 1 dof,
 #: exceeded with probability 1e-3) both fit the window: the data do not choose between them
 AMBIGUITY_CHI2 = 10.83
+
+
+#: the identified mode must lower the first pass's residual by more than noise alone would
+#: anywhere in its band with this probability (:func:`mode_detection`)
+DETECTION_ALPHA = 1e-3
 
 
 class ModalStageError(ValueError):
@@ -550,6 +557,38 @@ def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
         raise ModalStageError(f"the possible band of the first flexible frequency "
                               f"[{band[0]:.4g}, {band[1]:.4g}] rad/s is beyond the sampling")
     return float(freq[sel][np.argmax(p[sel])])
+
+
+def mode_detection(model, u, y, mode: int, omegas, free_modes, forced_modes, tau_col: bool,
+                   band, cache) -> tuple[float, float, int]:
+    """(D, limit, dof): whether flexible mode ``mode`` at its basis frequency ``omegas[mode]``
+    is in the data at all.
+
+    D = sum_i (|r0_i|^2 - |r1_i|^2) / s_i^2, the drop of the residual energies on the stage's
+    exact basis (every mode at ``omegas``) when the mode's four columns (free cos, sin; forced
+    F, G) join it (r0 without them, r1 with them, s_i^2 = |r1_i|^2 / (K - columns)). Without
+    the mode, D ~ chi-square with m x (the rank the columns add) dof at one frequency (4 m at
+    most); its frequency came from a
+    search of the band (2 trials per Fourier bin 2 pi / T), so noise alone exceeds ``limit``
+    with probability :data:`DETECTION_ALPHA` (Bonferroni). Below it the frequency was fitted to
+    noise and the payload rests on the rigid inertia alone (an encoder alone at 5 %: 5 of 10
+    estimates had been OK at about (330, 2), 60 SD from the truth)."""
+    import scipy.stats
+
+    K, m = u.size, y.shape[0]
+    b1 = modal_basis(omegas, model.zeta, model.dt, u, free_modes, forced_modes, tau_col, False,
+                     cache)
+    b0 = modal_basis(omegas, model.zeta, model.dt, u, [j for j in free_modes if j != mode],
+                     [j for j in forced_modes if j != mode], tau_col, False, cache)
+    f0, f1 = _fit(b0.b, y), _fit(b1.b, y)
+    r0, r1 = f0[5], f1[5]
+    s2 = np.maximum(r1 / max(K - f1[2].size, 1), 1e-300)
+    trials = max(2.0 * (band[1] - band[0]) * K * model.dt / (2 * np.pi), 1.0)
+    # the columns the mode adds to the basis's numerical rank, per channel (a sinusoid's forced
+    # responses F, G lie in the span of the rigid ones: 2 of the 4)
+    dof = m * max(f1[2].size - f0[2].size, 1)
+    return (float(np.sum((r0 - r1) / s2)),
+            float(scipy.stats.chi2.isf(DETECTION_ALPHA / trials, dof)), dof)
 
 
 def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
@@ -711,6 +750,17 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             break
     if not settled:
         notes.append(f"modal stage: the payload did not settle in {max_passes} passes")
+    detection = mode_detection(model, u, y, mode, om, free_modes, forced_modes, tau_col, band,
+                               cache)
+    if not detection[0] > detection[1]:
+        raise ModalStageError(
+            f"flexible mode {mode} is not seen above the noise: at {om[mode]:.5g} rad/s, where "
+            f"the payload {theta[0]:.4g} kg, {theta[1]:.4g} kg m^2 puts it (the search of its "
+            f"band [{band[0]:.4g}, {band[1]:.4g}] rad/s found {w_hat:.5g} rad/s), it lowers the "
+            f"residual by chi-square {detection[0]:.3g} on {detection[2]} dof, less than noise alone "
+            f"exceeds with probability {DETECTION_ALPHA:g} somewhere in the band "
+            f"({detection[1]:.3g}); without the mode only the rigid inertia is determined, "
+            f"not the payload ({WEAK})")
     jac = _central_jacobian(fun, theta)
     try:
         cov = inverse_information(jac.T @ jac)
@@ -724,7 +774,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     L, f = L[0], f[0]
     energy = _mode_energy(basis, L, f, amps, N)
     return ModalStageResult(theta, cov, mode, w_hat, omega_sd, om_model, sd, misfit, dof, amps,
-                            energy, passes, time.perf_counter() - t0, notes, alternative)
+                            energy, passes, time.perf_counter() - t0, notes, alternative,
+                            detection)
 
 
 def _mode_energy(basis: ModalBasis, L, f, amps, N) -> np.ndarray:
@@ -959,6 +1010,8 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
     q["frequency_gap_sd"] = res.frequency_gap_sd
     q["modal_misfit_z"] = res.misfit_z
     q["modal_passes"] = float(res.passes)
+    if math.isfinite(res.detection[0]):
+        q["mode_detection_chi2"], q["mode_detection_limit"] = res.detection[:2]
     noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
     for note in res.notes:
         est.flag(WARN, note)
