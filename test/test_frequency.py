@@ -375,3 +375,18 @@ def test_a_restart_replaces_the_run_only_when_it_fits_the_data_better() -> None:
     assert est.quality["omega_identified:1"] == pytest.approx(29.43, abs=0.1)
     assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
     assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia
+
+
+def test_one_channel_gets_enough_subspace_rows() -> None:
+    """An encoder alone: 4 block rows of one output cannot hold the 6 states, and every window
+    had been an ERROR saying so; the default now takes 8 rows. With the PRBS at 1 % the
+    encoder determines the payload (3 seeds within 3 SD)."""
+    assert frequency.subspace_rows(6, 6) == 4 and frequency.subspace_rows(1, 6) == 8
+    sensors = SensorSet((SensorChannel("theta", "encoder"),))
+    rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, Prbs(amplitude=20.0, bit_time=0.01,
+                                                                  seed=0), 1.8, 1e-3)
+    for seed in range(3):
+        w = Window(rec.t, rec.tau, add_noise(rec.y, 0.01, seed)[0], sensors.names)
+        est = identify(w, IdentifierConfig(PAPER_PLANT, sensors, method="frequency"))
+        assert est.status == "OK", est.reasons
+        assert abs(est.mass - 100) < 3 * est.sd_mass and abs(est.inertia - 200) < 3 * est.sd_inertia

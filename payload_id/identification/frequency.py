@@ -62,7 +62,8 @@ from payload_id.identification.robust import (_coarse_frequency, _omega_band, _z
                                               free_vibration, model_modes, option,
                                               output_error_model, zoh_mode_sensitivity)
 
-#: block rows of the start's subspace realization (4 x 6 channels: a 24 x 24 eigenproblem)
+#: block rows of the start's subspace realization (4 x 6 channels: a 24 x 24 eigenproblem), at
+#: least enough to hold the model's states and two more (:func:`subspace_rows`)
 SUBSPACE_ROWS = 4
 #: a pass's frequency step below this many SDs ends the variable projection
 SETTLED_SD = 0.5
@@ -113,6 +114,12 @@ def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
     obs = vec[:, -order:]
     a = np.linalg.lstsq(obs[:-m], obs[m:], rcond=None)[0]
     return np.log(np.linalg.eigvals(a).astype(complex)) / dt
+
+
+def subspace_rows(n_outputs: int, order: int) -> int:
+    """The start's default block rows: :data:`SUBSPACE_ROWS`, or more when fewer outputs could
+    not hold ``order`` states (one channel, 6 states: 8 rows, not a failed start)."""
+    return max(SUBSPACE_ROWS, -(-(order + 2) // max(n_outputs, 1)))
 
 
 def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],
@@ -795,7 +802,8 @@ def identify_frequency(window, config) -> Estimate:
     model = output_error_model(config.plant, config.sensors, dt)
     try:
         res = frequency_stage(model, window.tau, window.y, config.rigid_frequency,
-                              int(option(config, "frequency_subspace_rows", SUBSPACE_ROWS)))
+                              int(option(config, "frequency_subspace_rows",
+                                         subspace_rows(window.y.shape[0], 2 * model.n_dof))))
     except (FrequencyMethodError, np.linalg.LinAlgError, ValueError) as exc:
         est.flag(ERROR, f"frequency method failed: {exc}")
         return est
