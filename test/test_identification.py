@@ -559,3 +559,23 @@ def test_mode_detection_limit_holds_for_noise_alone() -> None:
         fixed.append(ds[0])
     assert max(best) < limit, (max(best), limit)
     assert 1.0 < np.mean(fixed) < 1.5 * dof, np.mean(fixed)
+
+
+def test_a_dominant_mode_is_taken_exactly_when_it_swamps_the_first_search() -> None:
+    """A gyro alone under a PRBS: the 990 rad/s mode is 99.9 % of the signal. Left
+    quasi-static in the first pass it swamped mode 1's search (29.4 rad/s: the cost varied by
+    3e-5 over the band, the search found 47-51 rad/s) and every window failed, noise-free too.
+    Now the search saw less than noise would, the dominant mode joins the pass at its
+    frequency, and the search runs again."""
+    from payload_id.simulation import Prbs
+
+    rec = simulate(ManipulatorModel(PAPER_PLANT), GYRO_ONLY, Prbs(amplitude=20.0,
+                                                                    bit_time=0.01, seed=0),
+                   1.8, 1e-3)
+    for seed in range(2):
+        w = Window(rec.t, rec.tau, add_noise(rec.y, 0.01, seed)[0], GYRO_ONLY.names)
+        for method in ("modal", "ml"):
+            est = identify(w, IdentifierConfig(PAPER_PLANT, GYRO_ONLY, method=method))
+            assert est.status == OK, (method, est.reasons)
+            z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
+            assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)

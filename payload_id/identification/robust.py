@@ -512,6 +512,8 @@ class ModalStageResult:
 #: too (on the windows tried it was within 1.02 when the sensors do not determine the payload,
 #: and at least 3.5 times the best, or absent, when they do)
 AMBIGUOUS_START_RATIO = 1.5
+#: Gauss-Newton iterations for each candidate start of the first pass
+FIRST_PASS_ITERATIONS = 12
 #: two payloads whose output-error chi-squares differ by less than this (chi-square, 1 dof,
 #: exceeded with probability 1e-3) both fit the window: the data do not choose between them
 AMBIGUITY_CHI2 = 10.83
@@ -534,10 +536,13 @@ def _omega_band(model: OutputErrorModel, j: int, rigid_frequency: float) -> tupl
     return max(lo * 0.98, rigid_frequency), hi * 1.02
 
 
-def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
-    """Peak of the weighted residual periodogram after the rigid + quasi-static fit."""
-    om = np.zeros(model.n_dof)
-    basis = modal_basis(om, model.zeta, model.dt, u, [], [0], True, static=True, cache=cache)
+def _residual_periodogram(model, u, y, w, cache, omegas=None, modes: tuple[int, ...] = ()
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """(rad/s, the channels' summed weighted periodogram (Hann taper, 8x zero padding) of the
+    residual after the rigid + quasi-static fit, with ``modes`` exact at ``omegas``)."""
+    om = np.zeros(model.n_dof) if omegas is None else omegas
+    basis = modal_basis(om, model.zeta, model.dt, u, list(modes), [0, *modes], True,
+                        static=True, cache=cache)
     coef, *_ = np.linalg.lstsq(basis.b, y.T, rcond=None)
     res = (y.T - basis.b @ coef).T * w[:, None]
     K = u.size
@@ -551,21 +556,78 @@ def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
                                           2 * np.pi * np.fft.rfftfreq(nfft, model.dt))
     taper, freq = taper_freq
     spec = np.abs(np.fft.rfft(res * taper, n=nfft, axis=1)) ** 2
-    p = spec.sum(axis=0)
+    return freq, spec.sum(axis=0)
+
+
+def _band_peak(freq: np.ndarray, p: np.ndarray, band) -> tuple[float, float]:
+    """(frequency, power) of the periodogram's peak in ``band``."""
     sel = (freq >= band[0]) & (freq <= band[1])
     if not sel.any():
         raise ModalStageError(f"the possible band of the first flexible frequency "
                               f"[{band[0]:.4g}, {band[1]:.4g}] rad/s is beyond the sampling")
-    return float(freq[sel][np.argmax(p[sel])])
+    k = int(np.argmax(p[sel]))
+    return float(freq[sel][k]), float(p[sel][k])
+
+
+def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
+    """Peak of the weighted residual periodogram after the rigid + quasi-static fit."""
+    freq, p = _residual_periodogram(model, u, y, w, cache)
+    return _band_peak(freq, p, band)[0]
+
+
+def _first_search(model, u, y, w, mode: int, band, omegas, free_modes, forced_modes,
+                  peak: float, cache) -> float:
+    """Mode ``mode``'s frequency on the first pass's static basis: the best of 5 points over
+    +-1.2 Fourier bins around the periodogram ``peak`` (good to a bin), then a bounded search
+    over +-0.6 bin of it."""
+    span = 2 * np.pi / (u.size * model.dt)
+
+    def cost(x):
+        return _vp_cost(x, mode, omegas, model, u, y, w, free_modes, forced_modes, True, True,
+                        cache)
+
+    grid = peak + span * np.linspace(-1.2, 1.2, 5)
+    grid = grid[(grid > band[0]) & (grid < band[1])]
+    if grid.size:
+        peak = float(grid[int(np.argmin([cost(g) for g in grid]))])
+    res = scipy.optimize.minimize_scalar(cost, bounds=(peak - 0.6 * span, peak + 0.6 * span),
+                                         method="bounded", options={"xatol": span / 500})
+    return float(res.x)
+
+
+def _dominant_modes(model, u, y, w, freq, p, mode: int, band, rigid_frequency: float,
+                    cache) -> dict[int, float]:
+    """{mode j: frequency} of the other flexible modes whose residual periodogram peak (in
+    their own possible band, outside ``mode``'s) is stronger than ``mode``'s, at the frequency
+    that minimises the static fit's residual (:func:`_first_search`). Asked for when the first
+    search did not see ``mode``: a gyro alone under a PRBS sees the 990 rad/s mode in 99.9 % of
+    its signal, and left quasi-static it swamped mode 1's search (the cost varied by 3e-5 over
+    the band, every window failed)."""
+    nyq = math.pi / model.dt
+    p_mode = _band_peak(freq, p, band)[1]
+    out = {}
+    for j in range(1, model.n_dof):
+        if j == mode:
+            continue
+        lo, hi = _omega_band(model, j, rigid_frequency)
+        lo, hi = (max(lo, band[1]), min(hi, 0.98 * nyq)) if j > mode else (lo, min(hi, band[0]))
+        sel = (freq >= lo) & (freq <= hi)
+        if not sel.any() or not p[sel].max() > p_mode:
+            continue
+        peak = float(freq[sel][int(np.argmax(p[sel]))])
+        out[j] = _first_search(model, u, y, w, j, (lo, hi), np.zeros(model.n_dof), [j], [0, j],
+                               peak, cache)
+    return out
 
 
 def mode_detection(model, u, y, mode: int, omegas, free_modes, forced_modes, tau_col: bool,
-                   band, cache) -> tuple[float, float, int]:
+                   band, cache, static: bool = False) -> tuple[float, float, int]:
     """(D, limit, dof): whether flexible mode ``mode`` at its basis frequency ``omegas[mode]``
     is in the data at all.
 
     D = sum_i (|r0_i|^2 - |r1_i|^2) / s_i^2, the drop of the residual energies on the stage's
-    exact basis (every mode at ``omegas``) when the mode's four columns (free cos, sin; forced
+    exact basis (every mode at ``omegas``; ``static``: the first pass's, the modes without
+    forced columns quasi-static) when the mode's four columns (free cos, sin; forced
     F, G) join it (r0 without them, r1 with them, s_i^2 = |r1_i|^2 / (K - columns)). Without
     the mode, D ~ chi-square with m x (the rank the columns add) dof at one frequency (4 m at
     most); its frequency came from a
@@ -576,10 +638,10 @@ def mode_detection(model, u, y, mode: int, omegas, free_modes, forced_modes, tau
     import scipy.stats
 
     K, m = u.size, y.shape[0]
-    b1 = modal_basis(omegas, model.zeta, model.dt, u, free_modes, forced_modes, tau_col, False,
+    b1 = modal_basis(omegas, model.zeta, model.dt, u, free_modes, forced_modes, tau_col, static,
                      cache)
     b0 = modal_basis(omegas, model.zeta, model.dt, u, [j for j in free_modes if j != mode],
-                     [j for j in forced_modes if j != mode], tau_col, False, cache)
+                     [j for j in forced_modes if j != mode], tau_col, static, cache)
     f0, f1 = _fit(b0.b, y), _fit(b1.b, y)
     r0, r1 = f0[5], f1[5]
     s2 = np.maximum(r1 / max(K - f1[2].size, 1), 1e-300)
@@ -619,7 +681,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     band = _omega_band(model, mode, rigid_frequency)
     band = (band[0], min(band[1], 0.98 * nyq))
     # pass 1: rigid + the estimated mode exactly, the other modes quasi-static (their
-    # frequencies are not known before the payload); later passes: every mode exact, the other
+    # frequencies are not known before the payload) unless they dominate the residual
+    # (:func:`_dominant_modes`); later passes: every mode exact, the other
     # modes at the model's frequencies for the current payload, until the payload settles.
     static = theta_start is None
     om = np.zeros(N) if static else model.frequencies(theta_start).copy()
@@ -629,7 +692,29 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     span = 2 * np.pi / (K * dt)
     theta = None if theta_start is None else np.array(theta_start, float)
     alternative = None
-    w1 = _coarse_frequency(model, u, y, w, band, True, cache) if static else float(om[mode])
+    if static:
+        freq, power = _residual_periodogram(model, u, y, w, cache)
+        w1 = _first_search(model, u, y, w, mode, band, om, free_modes, forced_modes,
+                           _band_peak(freq, power, band)[0], cache)
+        om[mode] = w1
+        seen = mode_detection(model, u, y, mode, om, free_modes, forced_modes, True, band, cache,
+                              static=True)
+        # the search saw less of the mode than noise alone gives at one frequency (its
+        # expectation: the dof): another mode may swamp the quasi-static residual (a gyro
+        # alone under a PRBS: D 0.06 on 4 dof; accelerometers under a PRBS, where the mode is
+        # found, 46 on 16); it joins the first pass exactly and the search runs again
+        dominant = {} if seen[0] > seen[2] else _dominant_modes(
+            model, u, y, w, freq, power, mode, band, rigid_frequency, cache)
+        if dominant:
+            for j, w_j in dominant.items():
+                om[j] = w_j
+            free_modes = sorted([mode, *dominant])
+            forced_modes = [0] + free_modes
+            freq, power = _residual_periodogram(model, u, y, w, cache, om, tuple(dominant))
+            w1 = _first_search(model, u, y, w, mode, band, om, free_modes, forced_modes,
+                               _band_peak(freq, power, band)[0], cache)
+    else:
+        w1 = float(om[mode])
     omega_sd = math.nan
     w_hat = math.nan
     prev_step_sd = math.nan
@@ -652,15 +737,10 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             w = 1.0 / (np.sqrt(np.maximum(r0.resid2 / max(K - r0.rank, 1), 1e-300)) + 1e-13 * rms)
         if search:
             if passes == 1:
-                if static:  # the periodogram peak is good to a Fourier bin: search one bin
-                    grid = w1 + span * np.linspace(-1.2, 1.2, 5)
-                    grid = grid[(grid > band[0]) & (grid < band[1])]
-                    if grid.size:
-                        vals = [cost(g) for g in grid]
-                        w1 = float(grid[int(np.argmin(vals))])
-                lo, hi, tol = w1 - span * 0.6, w1 + span * 0.6, span / 500
-                res = scipy.optimize.minimize_scalar(cost, bounds=(lo, hi), method="bounded",
-                                                     options={"xatol": tol})
+                # the static pass's search ran before the loop (:func:`_first_search`)
+                res = None if static else scipy.optimize.minimize_scalar(
+                    cost, bounds=(w1 - span * 0.6, w1 + span * 0.6), method="bounded",
+                    options={"xatol": span / 500})
             else:
                 res = None  # parabolic steps on the criterion (it is quadratic here)
                 h = max(omega_sd, 1e-6 * w1, span / 500)
@@ -685,8 +765,18 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         # own w_mode(theta) is represented to first order about the expansion point w1
         basis = modal_basis(om, model.zeta, dt, u, free_modes, forced_modes, tau_col, static,
                             cache, deriv_mode=[mode] if static else free_modes)
-        nuis = [] if (static or frequency_terms == "all") else \
-            [c for j in free_modes if j != mode for c in basis.deriv_columns(j)[:2]]
+        if static:
+            # a dominant mode in the first pass only clears the residual: free coefficients,
+            # not a prediction of the model at a payload that the pass does not know yet
+            nf = len(free_modes)
+            nuis = [c for j in free_modes if j != mode
+                    for c in (2 + 2 * free_modes.index(j), 3 + 2 * free_modes.index(j),
+                              2 + 2 * nf + 2 * forced_modes.index(j),
+                              3 + 2 * nf + 2 * forced_modes.index(j))]
+        elif frequency_terms == "all":
+            nuis = []
+        else:
+            nuis = [c for j in free_modes if j != mode for c in basis.deriv_columns(j)[:2]]
         red = _reduce(basis, y, nuis)
         dof_fit = max(K - red.rank_full, 1)
         sd = np.sqrt(np.maximum(red.resid2 / dof_fit, 1e-300)) + 1e-13 * rms
@@ -708,8 +798,11 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             best_cost = math.inf
             local = []
             for cand in _start_on_frequency_curve(model, mode, w1, fun):
-                # pass 1 is refined by the next: stop at a tenth of an SD
-                th_c, r_c, jac_c, _ = _gauss_newton(fun, cand, chi2_step=1e-2)
+                # pass 1 is refined by the next: stop at a tenth of an SD, or after
+                # FIRST_PASS_ITERATIONS (a far candidate walks a long valley, ~50 iterations
+                # with a dominant mode, only to reach the best one's minimum)
+                th_c, r_c, jac_c, _ = _gauss_newton(fun, cand, chi2_step=1e-2,
+                                                    max_iter=FIRST_PASS_ITERATIONS)
                 local.append((float(r_c @ r_c), th_c))
                 if float(r_c @ r_c) < best_cost:
                     best_cost, theta, r, jac = float(r_c @ r_c), th_c, r_c, jac_c
