@@ -380,7 +380,7 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path
             # 1e-3 somewhere in the band)
             warned = sum(d.level == 1 for d in est_diags)
             assert len(published(pubs)) == warned
-            assert method == "frequency" or warned >= 1
+            assert method == "frequency" or (warned >= 1 and len(est_diags) - warned <= 1)
             assert all(method == "frequency" or "not seen above the noise" in d.message
                        for d in est_diags if d.level == 2), [d.message for d in est_diags]
             node, pubs = run_node(messages(_with_absolute_noise(weak, reference)),

@@ -379,9 +379,10 @@ def test_a_restart_replaces_the_run_only_when_it_fits_the_data_better() -> None:
 
 def test_one_channel_gets_enough_subspace_rows() -> None:
     """An encoder alone: 4 block rows of one output cannot hold the 6 states, and every window
-    had been an ERROR saying so; the default now takes 8 rows. With the PRBS at 1 % the
-    encoder determines the payload (3 seeds within 3 SD)."""
-    assert frequency.subspace_rows(6, 6) == 4 and frequency.subspace_rows(1, 6) == 8
+    had been an ERROR saying so; the default now takes 7 rows ((rows - 1) m >= order). With the
+    PRBS at 1 % the encoder determines the payload (3 seeds within 3 SD)."""
+    assert frequency.subspace_rows(6, 6) == 4 and frequency.subspace_rows(2, 6) == 4
+    assert frequency.subspace_rows(1, 6) == 7 and frequency.subspace_rows(3, 10) == 5
     sensors = SensorSet((SensorChannel("theta", "encoder"),))
     rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, Prbs(amplitude=20.0, bit_time=0.01,
                                                                   seed=0), 1.8, 1e-3)

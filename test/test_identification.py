@@ -534,31 +534,35 @@ def test_a_mode_not_seen_above_the_noise_is_an_error() -> None:
 
 def test_mode_detection_limit_holds_for_noise_alone() -> None:
     """The detection limit is what white noise exceeds with probability 1e-3 somewhere in the
-    band: outputs of noise alone, the frequency searched over the band as the stage does (one
-    trial per half Fourier bin), exceed it in none of 20 windows, and at one frequency D
-    averages about its dof (at most 4 per channel)."""
-    from payload_id.identification.robust import (_omega_band, mode_detection,
+    band: outputs of noise alone, the frequency searched over the band on a half-bin grid,
+    exceed it in none of 20 windows; at one frequency D averages its dof (2 for one channel
+    under the sinusoid, whose forced columns lie in the span of the rigid ones)."""
+    from payload_id.identification.robust import (_omega_band, modal_basis, mode_detection,
                                                   output_error_model)
 
     model = output_error_model(PAPER_PLANT, ENCODER_ONLY, 1e-3)
     rec = simulate(ManipulatorModel(PAPER_PLANT), ENCODER_ONLY, PaperBurst(), 1.8, 1e-3)
     band = _omega_band(model, 1, 2.0)
     om = model.frequencies((100.0, 200.0)).copy()
-    grid = np.arange(band[0] + 1.0, band[1], np.pi / 1.8)
+    grid = np.arange(band[0] + 1.0, band[1], np.pi / 1.8)   # half a Fourier bin 2 pi / T
     rng = np.random.default_rng(7)
+    cache: dict = {}
     best, fixed = [], []
     for _ in range(20):
         y = rng.standard_normal((1, rec.tau.size))
         ds = []
-        for w1 in grid[::3]:
+        for w1 in grid:
             om[1] = w1
-            d, limit, dof = mode_detection(model, rec.tau, y, 1, om, [1, 2], [0, 1, 2], False,
-                                           band, {})
+            basis = modal_basis(om, model.zeta, 1e-3, rec.tau, [1, 2], [0, 1, 2], False,
+                                cache=cache)
+            d, limit, dof = mode_detection(y, basis, 1, band, 1e-3)
             ds.append(d)
         best.append(max(ds))
         fixed.append(ds[0])
+    assert dof == 2
     assert max(best) < limit, (max(best), limit)
-    assert 1.0 < np.mean(fixed) < 1.5 * dof, np.mean(fixed)
+    # 20 draws of chi-square(2): mean 2, SD of the mean 0.45
+    assert abs(np.mean(fixed) - dof) < 1.5, np.mean(fixed)
 
 
 def test_a_dominant_mode_is_taken_exactly_when_it_swamps_the_first_search() -> None:
@@ -572,8 +576,14 @@ def test_a_dominant_mode_is_taken_exactly_when_it_swamps_the_first_search() -> N
     rec = simulate(ManipulatorModel(PAPER_PLANT), GYRO_ONLY, Prbs(amplitude=20.0,
                                                                     bit_time=0.01, seed=0),
                    1.8, 1e-3)
-    for seed in range(2):
-        w = Window(rec.t, rec.tau, add_noise(rec.y, 0.01, seed)[0], GYRO_ONLY.names)
+    windows = [Window(rec.t, rec.tau, add_noise(rec.y, 0.01, seed)[0], GYRO_ONLY.names)
+               for seed in range(2)]
+    for prbs_seed in (1, 3):   # other sequences
+        r = simulate(ManipulatorModel(PAPER_PLANT), GYRO_ONLY, Prbs(amplitude=20.0,
+                                                                      bit_time=0.01,
+                                                                      seed=prbs_seed), 1.8, 1e-3)
+        windows.append(Window(r.t, r.tau, add_noise(r.y, 0.01, 0)[0], GYRO_ONLY.names))
+    for w in windows:
         for method in ("modal", "ml"):
             est = identify(w, IdentifierConfig(PAPER_PLANT, GYRO_ONLY, method=method))
             assert est.status == OK, (method, est.reasons)

@@ -63,7 +63,7 @@ from payload_id.identification.robust import (_coarse_frequency, _omega_band, _z
                                               output_error_model, zoh_mode_sensitivity)
 
 #: block rows of the start's subspace realization (4 x 6 channels: a 24 x 24 eigenproblem), at
-#: least enough to hold the model's states and two more (:func:`subspace_rows`)
+#: least enough to hold the model's states (:func:`subspace_rows`)
 SUBSPACE_ROWS = 4
 #: a pass's frequency step below this many SDs ends the variable projection
 SETTLED_SD = 0.5
@@ -118,8 +118,9 @@ def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
 
 def subspace_rows(n_outputs: int, order: int) -> int:
     """The start's default block rows: :data:`SUBSPACE_ROWS`, or more when fewer outputs could
-    not hold ``order`` states (one channel, 6 states: 8 rows, not a failed start)."""
-    return max(SUBSPACE_ROWS, -(-(order + 2) // max(n_outputs, 1)))
+    not hold ``order`` states (the shift invariance needs (rows - 1) m >= order: one channel,
+    6 states: 7 rows, not a failed start)."""
+    return max(SUBSPACE_ROWS, -(-order // max(n_outputs, 1)) + 1)
 
 
 def assign_modes(eigenvalues: np.ndarray, bands: list[tuple[float, float]],

@@ -256,6 +256,9 @@ def _projected(model: OutputErrorModel, theta, u, y, w, physical: bool = False):
     # criterion jitter by ~1 chi-square unit from one payload to the next (the ML then stopped
     # at a rounding "minimum" 44 chi-square units above the truth's); they are left out
     scale = np.sqrt(np.einsum("ij,ij->j", ow, ow))
+    if not np.all(np.isfinite(scale)):
+        raise np.linalg.LinAlgError("non-finite free-response columns (weights or payload out "
+                                    "of range)")
     seen = scale > SEEN_COLUMN * scale.max()
     os_ = ow / scale if seen.all() else ow[:, seen] / scale[seen]
     gram = os_.T @ os_

@@ -34,9 +34,10 @@ noise, and lets the physics weigh each number:
    J_e / m_e). Mode shapes and participations are weighted by mode energy automatically; with
    the single-sine input the forced coefficients are identifiable only in combination, which the
    metric (a semi-norm) handles: no mode is made to carry information it does not have.
-   Pass 1 treats the not-yet-known modes quasi-statically; later passes put every basis
-   frequency at the model's for the current payload, until the payload settles (linear
-   convergence, factor ~0.01 per pass).
+   Pass 1 treats the not-yet-known modes quasi-statically (unless one swamps the search of
+   w_1: then it enters exactly, with free coefficients, :func:`_dominant_modes`); later passes
+   put every basis frequency at the model's for the current payload, until the payload settles
+   (linear convergence, factor ~0.01 per pass).
 
 ``frequency_terms`` decides where the payload information may come from. "identified"
 (default): the phase drift of the *other* modes' free vibration (d/dw of their cos/sin columns)
@@ -51,7 +52,8 @@ Cost: ~15 ms per 1.8 s window with 6 channels on one core (benchmarks/results/be
 
 Quality: the minimum-distance misfit is chi-square distributed when the model is right; its
 normalised excess and the gap between w_1_hat and the model's w_1 at the estimate (in SDs) are
-reported and flagged.
+reported and flagged. The identified mode must stand above the noise (:func:`mode_detection`),
+else there is no estimate.
 """
 from __future__ import annotations
 
@@ -63,6 +65,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
+import scipy.special
 
 from payload_id.identification.estimate import WEAK, inverse_information
 from payload_id.identification.refine import (SEEN_COLUMN, OutputErrorModel, _lfilter,
@@ -149,11 +152,25 @@ class ModalBasis:
     static: bool
     deriv_modes: list[int] = field(default_factory=list)
 
+    @property
+    def n_plain(self) -> int:
+        """Columns before the d/dw ones."""
+        return 2 + 2 * len(self.free_modes) + 2 * len(self.forced_modes) + int(self.tau_column)
+
+    def free_columns(self, j: int) -> list[int]:
+        """Indices of mode j's free vibration (cos, sin)."""
+        k = 2 + 2 * self.free_modes.index(j)
+        return [k, k + 1]
+
+    def forced_columns(self, j: int) -> list[int]:
+        """Indices of mode j's forced responses (F, G)."""
+        k = 2 + 2 * len(self.free_modes) + 2 * self.forced_modes.index(j)
+        return [k, k + 1]
+
     def deriv_columns(self, j: int) -> list[int]:
         """Indices of the four d/dw columns of mode j."""
-        n0 = 2 + 2 * len(self.free_modes) + 2 * len(self.forced_modes) + int(self.tau_column)
-        k = self.deriv_modes.index(j)
-        return list(range(n0 + 4 * k, n0 + 4 * k + 4))
+        k = self.n_plain + 4 * self.deriv_modes.index(j)
+        return list(range(k, k + 4))
 
 
 def modal_basis(omegas: np.ndarray, zeta: float, dt: float, u: np.ndarray,
@@ -525,7 +542,12 @@ DETECTION_ALPHA = 1e-3
 
 
 class ModalStageError(ValueError):
-    """The data do not contain an identifiable flexible mode."""
+    """The data do not contain an identifiable flexible mode; ``detection``: the
+    :func:`mode_detection` (D, limit, dof) that said so, when it was that."""
+
+    def __init__(self, message: str, detection: tuple[float, float, int] | None = None):
+        super().__init__(message)
+        self.detection = detection
 
 
 def _omega_band(model: OutputErrorModel, j: int, rigid_frequency: float) -> tuple[float, float]:
@@ -620,37 +642,32 @@ def _dominant_modes(model, u, y, w, freq, p, mode: int, band, rigid_frequency: f
     return out
 
 
-def mode_detection(model, u, y, mode: int, omegas, free_modes, forced_modes, tau_col: bool,
-                   band, cache, static: bool = False) -> tuple[float, float, int]:
-    """(D, limit, dof): whether flexible mode ``mode`` at its basis frequency ``omegas[mode]``
-    is in the data at all.
+def mode_detection(y: np.ndarray, basis: ModalBasis, mode: int, band, dt: float
+                   ) -> tuple[float, float, int]:
+    """(D, limit, dof): whether flexible mode ``mode`` at its frequency in ``basis`` is in the
+    data at all.
 
-    D = sum_i (|r0_i|^2 - |r1_i|^2) / s_i^2, the drop of the residual energies on the stage's
-    exact basis (every mode at ``omegas``; ``static``: the first pass's, the modes without
-    forced columns quasi-static) when the mode's four columns (free cos, sin; forced
-    F, G) join it (r0 without them, r1 with them, s_i^2 = |r1_i|^2 / (K - columns)). Without
-    the mode, D ~ chi-square with m x (the rank the columns add) dof at one frequency (4 m at
-    most); its frequency came from a
-    search of the band (2 trials per Fourier bin 2 pi / T), so noise alone exceeds ``limit``
-    with probability :data:`DETECTION_ALPHA` (Bonferroni). Below it the frequency was fitted to
-    noise and the payload rests on the rigid inertia alone (an encoder alone at 5 %: 5 of 10
-    estimates had been OK at about (330, 2), 60 SD from the truth)."""
-    import scipy.stats
-
-    K, m = u.size, y.shape[0]
-    b1 = modal_basis(omegas, model.zeta, model.dt, u, free_modes, forced_modes, tau_col, static,
-                     cache)
-    b0 = modal_basis(omegas, model.zeta, model.dt, u, [j for j in free_modes if j != mode],
-                     [j for j in forced_modes if j != mode], tau_col, static, cache)
-    f0, f1 = _fit(b0.b, y), _fit(b1.b, y)
+    D = sum_i (|r0_i|^2 - |r1_i|^2) / s_i^2, the drop of the residual energies when the mode's
+    four columns (free cos, sin; forced F, G) join the rest of ``basis`` (its d/dw columns
+    left out; r0 without the mode's columns, r1 with them, s_i^2 = |r1_i|^2 / (K - rank)).
+    Without the mode, D ~ chi-square with dof = m x (the rank the columns add: 2 of the 4 for a
+    sinusoid, whose forced responses lie in the span of the rigid ones) at one frequency; the
+    frequency came from a search of the band, counted as 2 trials per Fourier bin 2 pi / T, so
+    noise alone exceeds ``limit`` with probability :data:`DETECTION_ALPHA` (Bonferroni). Below
+    it the frequency was fitted to noise and the payload rests on the rigid inertia alone (an
+    encoder alone at 5 %: 5 of 10 estimates had been OK at about (330, 2), 60 SD from the
+    truth)."""
+    K, m = y.shape[1], y.shape[0]
+    plain = basis.b[:, :basis.n_plain]  # columns are normalised one by one: slices are bases
+    drop = set(basis.free_columns(mode) + basis.forced_columns(mode))
+    f1 = _fit(plain, y)
+    f0 = _fit(plain[:, [c for c in range(plain.shape[1]) if c not in drop]], y)
     r0, r1 = f0[5], f1[5]
     s2 = np.maximum(r1 / max(K - f1[2].size, 1), 1e-300)
-    trials = max(2.0 * (band[1] - band[0]) * K * model.dt / (2 * np.pi), 1.0)
-    # the columns the mode adds to the basis's numerical rank, per channel (a sinusoid's forced
-    # responses F, G lie in the span of the rigid ones: 2 of the 4)
+    trials = max(2.0 * (band[1] - band[0]) * K * dt / (2 * np.pi), 1.0)
     dof = m * max(f1[2].size - f0[2].size, 1)
     return (float(np.sum((r0 - r1) / s2)),
-            float(scipy.stats.chi2.isf(DETECTION_ALPHA / trials, dof)), dof)
+            float(scipy.special.chdtri(dof, DETECTION_ALPHA / trials)), dof)
 
 
 def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
@@ -697,13 +714,14 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         w1 = _first_search(model, u, y, w, mode, band, om, free_modes, forced_modes,
                            _band_peak(freq, power, band)[0], cache)
         om[mode] = w1
-        seen = mode_detection(model, u, y, mode, om, free_modes, forced_modes, True, band, cache,
-                              static=True)
+        first_seen = mode_detection(y, modal_basis(om, model.zeta, dt, u, free_modes,
+                                                   forced_modes, True, True, cache),
+                                    mode, band, dt)
         # the search saw less of the mode than noise alone gives at one frequency (its
         # expectation: the dof): another mode may swamp the quasi-static residual (a gyro
         # alone under a PRBS: D 0.06 on 4 dof; accelerometers under a PRBS, where the mode is
         # found, 46 on 16); it joins the first pass exactly and the search runs again
-        dominant = {} if seen[0] > seen[2] else _dominant_modes(
+        dominant = {} if first_seen[0] > first_seen[2] else _dominant_modes(
             model, u, y, w, freq, power, mode, band, rigid_frequency, cache)
         if dominant:
             for j, w_j in dominant.items():
@@ -713,8 +731,13 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             freq, power = _residual_periodogram(model, u, y, w, cache, om, tuple(dominant))
             w1 = _first_search(model, u, y, w, mode, band, om, free_modes, forced_modes,
                                _band_peak(freq, power, band)[0], cache)
+            om[mode] = w1
+            first_seen = mode_detection(y, modal_basis(om, model.zeta, dt, u, free_modes,
+                                                       forced_modes, True, True, cache),
+                                        mode, band, dt)
     else:
         w1 = float(om[mode])
+        first_seen, dominant = (math.nan, math.nan, 0), {}
     omega_sd = math.nan
     w_hat = math.nan
     prev_step_sd = math.nan
@@ -798,11 +821,11 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             best_cost = math.inf
             local = []
             for cand in _start_on_frequency_curve(model, mode, w1, fun):
-                # pass 1 is refined by the next: stop at a tenth of an SD, or after
-                # FIRST_PASS_ITERATIONS (a far candidate walks a long valley, ~50 iterations
-                # with a dominant mode, only to reach the best one's minimum)
-                th_c, r_c, jac_c, _ = _gauss_newton(fun, cand, chi2_step=1e-2,
-                                                    max_iter=FIRST_PASS_ITERATIONS)
+                # pass 1 is refined by the next: stop at a tenth of an SD (with a dominant
+                # mode in the pass, also after FIRST_PASS_ITERATIONS: a far candidate walked a
+                # long valley, ~50 iterations, only to reach the best one's minimum)
+                th_c, r_c, jac_c, _ = _gauss_newton(
+                    fun, cand, chi2_step=1e-2, max_iter=FIRST_PASS_ITERATIONS if dominant else 50)
                 local.append((float(r_c @ r_c), th_c))
                 if float(r_c @ r_c) < best_cost:
                     best_cost, theta, r, jac = float(r_c @ r_c), th_c, r_c, jac_c
@@ -843,17 +866,25 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             break
     if not settled:
         notes.append(f"modal stage: the payload did not settle in {max_passes} passes")
-    detection = mode_detection(model, u, y, mode, om, free_modes, forced_modes, tau_col, band,
-                               cache)
+    detection = mode_detection(y, basis, mode, band, dt)
     if not detection[0] > detection[1]:
+        at = (f"at {basis.omegas[mode]:.5g} rad/s, where the payload {theta[0]:.4g} kg, "
+              f"{theta[1]:.4g} kg m^2 puts it, it lowers the residual by chi-square "
+              f"{detection[0]:.3g} on {detection[2]} dof, less than noise alone exceeds with "
+              f"probability {DETECTION_ALPHA:g} somewhere in its band [{band[0]:.4g}, "
+              f"{band[1]:.4g}] rad/s ({detection[1]:.3g})")
+        if first_seen[0] > first_seen[1]:
+            # the first pass saw it: the later passes left it (they diverged), the data did not
+            raise ModalStageError(
+                f"the modal stage lost flexible mode {mode}: the first pass saw it at "
+                f"{w_hat:.5g} rad/s (chi-square {first_seen[0]:.3g}, limit {first_seen[1]:.3g}) "
+                f"but " + at + ("" if settled else
+                                f"; the payload did not settle in {max_passes} passes"),
+                detection)
         raise ModalStageError(
-            f"flexible mode {mode} is not seen above the noise: at {om[mode]:.5g} rad/s, where "
-            f"the payload {theta[0]:.4g} kg, {theta[1]:.4g} kg m^2 puts it (the search of its "
-            f"band [{band[0]:.4g}, {band[1]:.4g}] rad/s found {w_hat:.5g} rad/s), it lowers the "
-            f"residual by chi-square {detection[0]:.3g} on {detection[2]} dof, less than noise alone "
-            f"exceeds with probability {DETECTION_ALPHA:g} somewhere in the band "
-            f"({detection[1]:.3g}); without the mode only the rigid inertia is determined, "
-            f"not the payload ({WEAK})")
+            f"flexible mode {mode} is not seen above the noise: " + at + f" (the search of the "
+            f"band found {w_hat:.5g} rad/s); without the mode only the rigid inertia is "
+            f"determined, not the payload ({WEAK})", detection)
     jac = _central_jacobian(fun, theta)
     try:
         cov = inverse_information(jac.T @ jac)
@@ -1045,6 +1076,9 @@ def identify_modal(window, config, checked_dt: float | None = None):
                  "plant parameters?)")
         return est
     except (ModalStageError, ValueError) as exc:
+        if getattr(exc, "detection", None) is not None:
+            est.quality["mode_detection_chi2"], est.quality["mode_detection_limit"] = \
+                exc.detection[:2]
         est.flag(ERROR, f"modal stage failed: {exc}")
         return est
     other = None
