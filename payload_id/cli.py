@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from payload_id.outputs import output_problem
+
 
 def simulator_main(argv: list[str] | None = None) -> int:
     from payload_id.ros.executables import simulator_main as run
@@ -75,27 +77,6 @@ def save_data(path: str | Path, t: np.ndarray, tau: np.ndarray, channels: dict[s
                 w.writerow([repr(float(v)) for v in row])
     else:
         raise SystemExit(f"error: {path}: expected a .npz or .csv file name")
-
-
-def output_problem(path: str | Path | None, suffixes: tuple[str, ...] = ()) -> str | None:
-    """Why an output file cannot be written, checked before any work is done (so that no
-    result is computed only to be lost): its directory is missing or not writable, it is a
-    directory, or its suffix is not one of ``suffixes``. ``None`` when it can be written."""
-    if path is None:
-        return None
-    import os
-
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if suffixes and p.suffix not in suffixes:
-        return f"{p}: expected a {' or '.join(suffixes)} file name"
-    if p.is_dir():
-        return f"{p} is a directory, not a file name"
-    if not parent.is_dir():
-        return f"cannot write {p}: directory {parent} does not exist"
-    if not os.access(parent, os.W_OK):
-        return f"cannot write {p}: directory {parent} is not writable"
-    return None
 
 
 def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:

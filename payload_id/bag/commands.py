@@ -55,9 +55,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from payload_id.bag.writer import BagError
     from payload_id.config import ConfigError
     from payload_id.nodes.params import ParameterError
+    from payload_id.outputs import output_problem
     from payload_id.ros.args import RosArgsError, normalize_namespace, parse_ros_args
-
-    from payload_id.cli import output_problem
 
     problem = output_problem(args.json)
     if problem:
