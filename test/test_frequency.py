@@ -377,17 +377,16 @@ def test_a_restart_replaces_the_run_only_when_it_fits_the_data_better() -> None:
     assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia
 
 
-def test_one_channel_gets_enough_subspace_rows() -> None:
-    """An encoder alone: 4 block rows of one output cannot hold the 6 states, and every window
-    had been an ERROR saying so; the default now takes 7 rows ((rows - 1) m >= order). With the
-    PRBS at 1 % the encoder determines the payload (3 seeds within 3 SD)."""
+def test_subspace_rows_hold_the_states_and_one_channel_is_refused() -> None:
+    """(rows - 1) m >= order: 3 channels of a 4-mode plant had got 4 rows (9 for 10 states).
+    One channel is refused by name: with enough rows a review found 11 of 648 single-channel
+    windows OK 20-60 SD off (strain gauge at 0.1 m, PRBS, 10 s, 5 %: mode 1 at 31.4 rad/s)."""
     assert frequency.subspace_rows(6, 6) == 4 and frequency.subspace_rows(2, 6) == 4
-    assert frequency.subspace_rows(1, 6) == 7 and frequency.subspace_rows(3, 10) == 5
+    assert frequency.subspace_rows(2, 8) == 5 and frequency.subspace_rows(3, 10) == 5
     sensors = SensorSet((SensorChannel("theta", "encoder"),))
     rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, Prbs(amplitude=20.0, bit_time=0.01,
                                                                   seed=0), 1.8, 1e-3)
-    for seed in range(3):
-        w = Window(rec.t, rec.tau, add_noise(rec.y, 0.01, seed)[0], sensors.names)
-        est = identify(w, IdentifierConfig(PAPER_PLANT, sensors, method="frequency"))
-        assert est.status == "OK", est.reasons
-        assert abs(est.mass - 100) < 3 * est.sd_mass and abs(est.inertia - 200) < 3 * est.sd_inertia
+    w = Window(rec.t, rec.tau, add_noise(rec.y, 0.01, 0)[0], sensors.names)
+    est = identify(w, IdentifierConfig(PAPER_PLANT, sensors, method="frequency"))
+    assert est.status == "ERROR" and math.isnan(est.mass)
+    assert "needs at least two output channels" in est.reasons[0], est.reasons

@@ -118,8 +118,8 @@ def subspace_eigenvalues(u: np.ndarray, y: np.ndarray, dt: float, order: int,
 
 def subspace_rows(n_outputs: int, order: int) -> int:
     """The start's default block rows: :data:`SUBSPACE_ROWS`, or more when fewer outputs could
-    not hold ``order`` states (the shift invariance needs (rows - 1) m >= order: one channel,
-    6 states: 7 rows, not a failed start)."""
+    not hold ``order`` states (the shift invariance needs (rows - 1) m >= order: 2 channels of
+    a 3-mode plant, 8 states: 5 rows)."""
     return max(SUBSPACE_ROWS, -(-order // max(n_outputs, 1)) + 1)
 
 
@@ -801,6 +801,12 @@ def identify_frequency(window, config) -> Estimate:
     if dt is None:
         return est
     model = output_error_model(config.plant, config.sensors, dt)
+    if window.y.shape[0] < 2:
+        est.flag(ERROR, "the frequency method needs at least two output channels: from one, "
+                 "its start and payload equations leave wrong payloads unflagged (with enough "
+                 "subspace rows, 11 of 648 single-channel windows came out OK 20-60 SD off in a "
+                 "review); use method modal or ml")
+        return est
     try:
         res = frequency_stage(model, window.tau, window.y, config.rigid_frequency,
                               int(option(config, "frequency_subspace_rows",
