@@ -589,3 +589,19 @@ def test_a_dominant_mode_is_taken_exactly_when_it_swamps_the_first_search() -> N
             assert est.status == OK, (method, est.reasons)
             z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
             assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)
+
+
+def test_a_slow_start_settles_within_the_passes() -> None:
+    """One modal-displacement sensor under a PRBS, noise-free: the first pass's candidate on the
+    frequency curve is (135.7, 135.7), and the passes approach the truth linearly (131, 128,
+    122, 112, 103, 100.16, ...): 6 passes ended 0.2 % off with WARN 'did not settle'; 10 reach
+    it."""
+    from payload_id.simulation import Prbs
+
+    sensors = SensorSet((SensorChannel("eta_1", "modal_displacement", mode=1),))
+    rec = simulate(ManipulatorModel(PAPER_PLANT), sensors, Prbs(amplitude=20.0, bit_time=0.01,
+                                                                  seed=0), 1.8, 1e-3)
+    est = identify(Window(rec.t, rec.tau, rec.y, sensors.names),
+                   IdentifierConfig(PAPER_PLANT, sensors, method="modal"))
+    assert est.status == OK, est.reasons
+    assert abs(est.mass / 100 - 1) < 1e-6 and abs(est.inertia / 200 - 1) < 1e-6

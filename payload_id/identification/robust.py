@@ -648,8 +648,9 @@ def mode_detection(y: np.ndarray, basis: ModalBasis, mode: int, band, dt: float
     data at all.
 
     D = sum_i (|r0_i|^2 - |r1_i|^2) / s_i^2, the drop of the residual energies when the mode's
-    four columns (free cos, sin; forced F, G) join the rest of ``basis`` (its d/dw columns
-    left out; r0 without the mode's columns, r1 with them, s_i^2 = |r1_i|^2 / (K - rank)).
+    four columns (free cos, sin; forced F, G) join the rest of ``basis`` (the mode's own d/dw
+    columns left out, the other modes' kept: their phase drift is not the mode's absence; r0
+    without the mode's columns, r1 with them, s_i^2 = |r1_i|^2 / (K - rank)).
     Without the mode, D ~ chi-square with dof = m x (the rank the columns add: 2 of the 4 for a
     sinusoid, whose forced responses lie in the span of the rigid ones) at one frequency; the
     frequency came from a search of the band, counted as 2 trials per Fourier bin 2 pi / T, so
@@ -658,10 +659,14 @@ def mode_detection(y: np.ndarray, basis: ModalBasis, mode: int, band, dt: float
     encoder alone at 5 %: 5 of 10 estimates had been OK at about (330, 2), 60 SD from the
     truth)."""
     K, m = y.shape[1], y.shape[0]
-    plain = basis.b[:, :basis.n_plain]  # columns are normalised one by one: slices are bases
+    # columns are normalised one by one, so column subsets are bases: the plain columns and the
+    # other modes' d/dw (a misplaced 990 rad/s mode, 0.13 % off, had left enough misfit in
+    # s_i^2 to hide a mode 1 that D = 5477 shows with it placed right)
+    cols = list(range(basis.n_plain)) + [c for j in basis.deriv_modes if j != mode
+                                         for c in basis.deriv_columns(j)]
     drop = set(basis.free_columns(mode) + basis.forced_columns(mode))
-    f1 = _fit(plain, y)
-    f0 = _fit(plain[:, [c for c in range(plain.shape[1]) if c not in drop]], y)
+    f1 = _fit(basis.b[:, cols], y)
+    f0 = _fit(basis.b[:, [c for c in cols if c not in drop]], y)
     r0, r1 = f0[5], f1[5]
     s2 = np.maximum(r1 / max(K - f1[2].size, 1), 1e-300)
     trials = max(2.0 * (band[1] - band[0]) * K * dt / (2 * np.pi), 1.0)
@@ -671,7 +676,7 @@ def mode_detection(y: np.ndarray, basis: ModalBasis, mode: int, band, dt: float
 
 
 def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
-                rigid_frequency: float = 2.0, mode: int = 1, max_passes: int = 6,
+                rigid_frequency: float = 2.0, mode: int = 1, max_passes: int = 10,
                 theta_start=None, frequency_terms: str = "identified") -> ModalStageResult:
     """Modal-stage estimate of (m_e, J_e) from torque ``u`` (K,) and outputs ``y`` (m, K).
 
@@ -884,7 +889,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         raise ModalStageError(
             f"flexible mode {mode} is not seen above the noise: " + at + f" (the search of the "
             f"band found {w_hat:.5g} rad/s); without the mode only the rigid inertia is "
-            f"determined, not the payload ({WEAK})", detection)
+            f"determined, not the payload ({WEAK}; or the estimate misplaces the other modes, "
+            f"whose misfit then counts as noise: a model mismatch)", detection)
     jac = _central_jacobian(fun, theta)
     try:
         cov = inverse_information(jac.T @ jac)
