@@ -536,8 +536,8 @@ FIRST_PASS_ITERATIONS = 12
 AMBIGUITY_CHI2 = 10.83
 
 
-#: the identified mode must lower the first pass's residual by more than noise alone would
-#: anywhere in its band with this probability (:func:`mode_detection`)
+#: the identified mode must lower the residual by more than noise alone would anywhere in its
+#: band with this probability (:func:`mode_detection`)
 DETECTION_ALPHA = 1e-3
 
 
@@ -796,11 +796,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         if static:
             # a dominant mode in the first pass only clears the residual: free coefficients,
             # not a prediction of the model at a payload that the pass does not know yet
-            nf = len(free_modes)
             nuis = [c for j in free_modes if j != mode
-                    for c in (2 + 2 * free_modes.index(j), 3 + 2 * free_modes.index(j),
-                              2 + 2 * nf + 2 * forced_modes.index(j),
-                              3 + 2 * nf + 2 * forced_modes.index(j))]
+                    for c in basis.free_columns(j) + basis.forced_columns(j)]
         elif frequency_terms == "all":
             nuis = []
         else:
