@@ -376,7 +376,7 @@ def test_weak_excitation_is_flagged_or_withheld_never_ok(clean, method, tmp_path
             # WARN estimates are published, ERROR ones withheld: the frequency method, which
             # needs two modes, may find only one here, and the modal stage (ml starts from it)
             # withholds a window where mode 1 is not seen above the noise (seed 1: the first
-            # window, chi-square 37 on 12 dof where noise alone reaches 47 with probability
+            # window, chi-square 40 on 12 dof where noise alone reaches 47 with probability
             # 1e-3 somewhere in the band)
             warned = sum(d.level == 1 for d in est_diags)
             assert len(published(pubs)) == warned
