@@ -501,6 +501,15 @@ def test_output_error_criterion_is_smooth_when_a_mode_is_not_seen() -> None:
     assert fit.iterations > 1
 
 
+def _assert_ok_within_4_sd(w, sensors) -> None:
+    """modal and ml both OK on window ``w``, each within 4 of its SDs of (100, 200)."""
+    for method in ("modal", "ml"):
+        est = identify(w, IdentifierConfig(PAPER_PLANT, sensors, method=method))
+        assert est.status == OK, (method, est.reasons)
+        z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
+        assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)
+
+
 @pytest.mark.parametrize("seed", [1, 3])
 def test_strain_gauges_alone_reach_the_truth(seed) -> None:
     """Three strain gauges without joint sensors, the sine, 5 % noise: the modal stage's
@@ -508,11 +517,7 @@ def test_strain_gauges_alone_reach_the_truth(seed) -> None:
     random unit vectors and settled at about (97.3, 209) (seed 1: WARN misfit; seed 3: OK,
     139 SD off); the ML started there and stayed."""
     _, w = _reduced(STRAIN_ONLY, 0.05, seed)
-    for method in ("modal", "ml"):
-        est = identify(w, IdentifierConfig(PAPER_PLANT, STRAIN_ONLY, method=method))
-        assert est.status == OK, (method, est.reasons)
-        z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
-        assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)
+    _assert_ok_within_4_sd(w, STRAIN_ONLY)
 
 
 def test_a_mode_not_seen_above_the_noise_is_an_error() -> None:
@@ -584,11 +589,7 @@ def test_a_dominant_mode_is_taken_exactly_when_it_swamps_the_first_search() -> N
                                                                       seed=prbs_seed), 1.8, 1e-3)
         windows.append(Window(r.t, r.tau, add_noise(r.y, 0.01, 0)[0], GYRO_ONLY.names))
     for w in windows:
-        for method in ("modal", "ml"):
-            est = identify(w, IdentifierConfig(PAPER_PLANT, GYRO_ONLY, method=method))
-            assert est.status == OK, (method, est.reasons)
-            z = ((est.mass - 100) / est.sd_mass, (est.inertia - 200) / est.sd_inertia)
-            assert max(map(abs, z)) < 4, (method, est.mass, est.inertia, z)
+        _assert_ok_within_4_sd(w, GYRO_ONLY)
 
 
 def test_a_slow_start_settles_within_the_passes() -> None:

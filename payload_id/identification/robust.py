@@ -617,6 +617,19 @@ def _first_search(model, u, y, w, mode: int, band, omegas, free_modes, forced_mo
     return float(res.x)
 
 
+def _first_frequency(model, u, y, w, mode: int, band, omegas, free_modes, forced_modes, freq,
+                     power, cache) -> tuple[float, tuple[float, float, int]]:
+    """(w_mode, :func:`mode_detection` of it): the first pass's search from the periodogram
+    peak in ``band`` (:func:`_first_search`) on the static basis of ``free_modes`` /
+    ``forced_modes``, and how far the mode stands above the noise there; ``omegas[mode]`` is
+    set to the frequency found."""
+    omegas[mode] = _first_search(model, u, y, w, mode, band, omegas, free_modes, forced_modes,
+                                 _band_peak(freq, power, band)[0], cache)
+    basis = modal_basis(omegas, model.zeta, model.dt, u, free_modes, forced_modes, True, True,
+                        cache)
+    return float(omegas[mode]), mode_detection(y, basis, mode, band, model.dt)
+
+
 def _dominant_modes(model, u, y, w, freq, p, mode: int, band, rigid_frequency: float,
                     cache) -> dict[int, float]:
     """{mode j: frequency} of the other flexible modes whose residual periodogram peak (in
@@ -716,12 +729,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     alternative = None
     if static:
         freq, power = _residual_periodogram(model, u, y, w, cache)
-        w1 = _first_search(model, u, y, w, mode, band, om, free_modes, forced_modes,
-                           _band_peak(freq, power, band)[0], cache)
-        om[mode] = w1
-        first_seen = mode_detection(y, modal_basis(om, model.zeta, dt, u, free_modes,
-                                                   forced_modes, True, True, cache),
-                                    mode, band, dt)
+        w1, first_seen = _first_frequency(model, u, y, w, mode, band, om, free_modes,
+                                          forced_modes, freq, power, cache)
         # the search saw less of the mode than noise alone gives at one frequency (its
         # expectation: the dof): another mode may swamp the quasi-static residual (a gyro
         # alone under a PRBS: D 0.06 on 4 dof; accelerometers under a PRBS, where the mode is
@@ -734,12 +743,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
             free_modes = sorted([mode, *dominant])
             forced_modes = [0] + free_modes
             freq, power = _residual_periodogram(model, u, y, w, cache, om, tuple(dominant))
-            w1 = _first_search(model, u, y, w, mode, band, om, free_modes, forced_modes,
-                               _band_peak(freq, power, band)[0], cache)
-            om[mode] = w1
-            first_seen = mode_detection(y, modal_basis(om, model.zeta, dt, u, free_modes,
-                                                       forced_modes, True, True, cache),
-                                        mode, band, dt)
+            w1, first_seen = _first_frequency(model, u, y, w, mode, band, om, free_modes,
+                                              forced_modes, freq, power, cache)
     else:
         w1 = float(om[mode])
         first_seen, dominant = (math.nan, math.nan, 0), {}
