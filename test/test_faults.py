@@ -289,6 +289,32 @@ def test_dead_channel_is_an_error_in_every_window(clean, tmp_path):
     assert [w.status for w in res.windows] == ["ERROR"] * 4 and res.estimates == []
 
 
+@pytest.mark.parametrize("method", ["paper", "modal"])
+def test_one_sample_spike_is_a_warn_naming_channel_and_time(clean, method, tmp_path):
+    """A glitch of half the channel's range in one eta_1 sample of the 2nd burst: that
+    window is WARN with the channel and the time (every method; test_outliers.py has the
+    others), the rest stay OK. modal fits through it (estimate exact); the paper chain's OKID
+    takes it in full, WARN either way."""
+    def spike(v):
+        v = v.copy()
+        v[6400] += 0.5 * np.max(np.abs(v))
+        return v
+
+    msgs = messages(_channel(clean, "eta_1", spike))
+    params = {"identification.method": method}
+    node, pubs = run_node(msgs, **params)
+    est = published(pubs)
+    assert ends(est) == CLEAN_ENDS and node.counters.errors == 0
+    windows = [d for d in diagnostics(pubs) if status_of(d) != "final"]
+    assert [status_of(d) for d in windows] == ["OK", "WARN", "OK", "OK"]
+    assert "outlying samples" in windows[1].message
+    assert "): eta_1: " in windows[1].message and "t = 6.4 s" in windows[1].message
+    assert all(exact(e) for k, e in enumerate(est) if k != 1 or method == "modal")
+    _, res = replay_messages(msgs, tmp_path, "spike", **params)
+    assert [w.status for w in res.windows] == ["OK", "WARN", "OK", "OK"]
+    assert any(r.startswith("outlying samples") for r in res.windows[1].reasons)
+
+
 @pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
 def test_saturated_channel_is_an_error(clean, method, tmp_path):
     def clip(v):

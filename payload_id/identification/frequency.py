@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from payload_id.identification.estimate import ERROR, WARN, WEAK, Estimate, inverse_information
+from payload_id.identification.outliers import flag_outliers
 from payload_id.identification.refine import OutputErrorModel
 from payload_id.identification.pipeline import check_window, unit_rms
 from payload_id.identification.robust import (_coarse_frequency, _omega_band, _zoh_mode,
@@ -73,6 +74,12 @@ MAX_PASSES = 4
 SD_FLOOR = 1e-10
 #: an identified frequency this many SDs from the model's at the payload starts the restarts
 RESTART_GAP_SD = 5.0
+
+
+#: what an outlying sample does to the method when it failed (the outliers are then measured
+#: on the residual of the frequency-free columns, :func:`rigid_residual`)
+SPIKE_IN_START = ("Scaled to unit RMS for the subspace start, such a channel is the spike alone, "
+                  "which can make the start fail; method modal or ml fits through it")
 
 
 class FrequencyMethodError(ValueError):
@@ -161,6 +168,15 @@ class FrequencyFit:
     #: the pass's normal equations: (Gram of the normalised columns, their products with y,
     #: column scales, |y_i|^2, index of the first derivative column, samples)
     normal: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]
+    #: the least-squares coefficients of the plain columns (m, nb), normalised units
+    coefficients: np.ndarray
+
+    def residual(self, basis: "WindowBasis", y: np.ndarray) -> np.ndarray:
+        """y - fit (m, K) on the plain columns at :attr:`basis_omegas` (whose energies are
+        :attr:`resid2`)."""
+        z, nb = basis.columns([self.basis_omegas[j] for j in sorted(self.basis_omegas)])
+        sc = self.normal[2]
+        return y - (self.coefficients / sc[:nb]) @ z[:, :nb].T
 
     @property
     def sd(self) -> dict[int, float]:
@@ -211,6 +227,15 @@ class WindowBasis:
         return z, n0 + 4 * f
 
 
+def rigid_residual(model: OutputErrorModel, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """y - its least-squares fit (m, K) on the frequency-free columns of :class:`WindowBasis`
+    (rigid 1, t, F_0, G_0, tau with accelerometers): what remains is the vibration and the
+    noise, against which a gross spike still stands out (no frequency needs to be known)."""
+    basis = WindowBasis(model, u, 0)
+    z = basis.buffer[:, :basis.n_fixed]
+    return y - np.linalg.lstsq(z, y.T, rcond=None)[0].T @ z.T
+
+
 def _pinv_sym(g: np.ndarray, rel: float = 1e-12) -> tuple[np.ndarray, int]:
     lam, vec = np.linalg.eigh(g)
     keep = lam > lam[-1] * rel
@@ -258,7 +283,7 @@ def fit_frequencies(basis: WindowBasis, y: np.ndarray, omegas: dict[int, float])
         step_sd = np.abs(step) / np.sqrt(np.diag(cov))
     new = {j: float(omegas[j] + step[k]) for k, j in enumerate(modes)}
     return FrequencyFit(model, new, cov, step_sd, np.sqrt(s2), np.maximum(resid2, 0.0), dict(omegas),
-                        (gram, h, sc, yy, nb, K))
+                        (gram, h, sc, yy, nb, K), cb)
 
 
 def _rigid_kappa(model: OutputErrorModel, gb: np.ndarray, h: np.ndarray, sc: np.ndarray,
@@ -583,6 +608,8 @@ class FrequencyStageResult:
     forced_chi2: float
     forced_dof: int
     settled: bool
+    #: the last pass's residual (m, K): :meth:`FrequencyFit.residual`
+    residual: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -790,7 +817,8 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     forced = forced_response_test(basis, y, run.fit, run.theta, run.covariance)
     return FrequencyStageResult(run.theta, run.covariance, run.chi2,
                                 max(run.equations.count - 2, 0), run.fit, run.equations, started,
-                                count.n, run.omega_model, *forced, run.settled)
+                                count.n, run.omega_model, *forced, run.settled,
+                                run.fit.residual(basis, y))
 
 
 def identify_frequency(window, config) -> Estimate:
@@ -813,6 +841,9 @@ def identify_frequency(window, config) -> Estimate:
                                          subspace_rows(window.y.shape[0], 2 * model.n_dof))))
     except (FrequencyMethodError, np.linalg.LinAlgError, ValueError) as exc:
         est.flag(ERROR, f"frequency method failed: {exc}")
+        # a gross spike takes over its channel in the start (unit RMS): say so when there is one
+        flag_outliers(est, rigid_residual(model, window.tau, window.y), config.sensors.names,
+                      window.t, True, consequence=SPIKE_IN_START)
         return est
     identified = {j: (complex(-model.zeta * w, w * math.sqrt(1 - model.zeta ** 2)), "")
                   for j, w in res.fit.omegas.items()}
@@ -828,7 +859,9 @@ def identify_frequency(window, config) -> Estimate:
     for j, w in res.fit.omegas.items():
         q[f"omega_identified:{j}"] = w
         q[f"omega_identified_sd:{j}"] = res.fit.sd[j]
-    est.record_noise(config.sensors.names, res.fit.noise_sd, window.y)
+    noise_rel = est.record_noise(config.sensors.names, res.fit.noise_sd, window.y)
+    flag_outliers(est, res.residual, config.sensors.names, window.t,
+                  noise_rel > config.mismatch_floor)
     if not est.set_payload(res.theta[0], res.theta[1], res.covariance):
         return est
     est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),

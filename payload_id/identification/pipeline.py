@@ -16,6 +16,7 @@ from payload_id.identification.era import EraResult, era, select_order
 from payload_id.identification.estimate import ERROR, WARN, Estimate, IdentificationError
 from payload_id.identification.modal import extract_modes
 from payload_id.identification.okid import OkidResult, okid
+from payload_id.identification.outliers import flag_outliers
 from payload_id.identification.payload import payload_equations, solve_payload
 from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.parameters import PlantParameters
@@ -65,6 +66,12 @@ class Window:
     @property
     def n_samples(self) -> int:
         return int(self.t.size)
+
+
+#: residual-to-signal ratio below which a fit is exact (noise-free data) and the statistical
+#: tests on its residual (misfit, whiteness, outliers) have nothing to measure against; the
+#: ``mismatch_floor`` option overrides it
+MISMATCH_FLOOR = 1e-5
 
 
 @dataclass(frozen=True)
@@ -128,6 +135,11 @@ class IdentifierConfig:
     def direct_feedthrough(self) -> bool:
         """D != 0 only with accelerometers (D = Ca M0^-1 L)."""
         return any(c.kind == "acceleration" for c in self.sensors.channels)
+
+    @property
+    def mismatch_floor(self) -> float:
+        """The ``mismatch_floor`` option, default :data:`MISMATCH_FLOOR`."""
+        return float(self.options.get("mismatch_floor", MISMATCH_FLOOR))
 
     def replace(self, **changes: Any) -> "IdentifierConfig":
         return replace(self, **changes)
@@ -329,6 +341,14 @@ class PaperRealization:
     era: EraResult
 
 
+#: what an outlying sample does to the paper chain (its OKID least squares has no weights)
+SPIKE_IN_OKID = ("The channel listed first holds it: the prediction errors of the next p "
+                 "(observer order) samples show it in every channel too, as the observer feeds "
+                 "the outputs back. OKID's least "
+                 "squares weighs every sample alike, so it enters the Markov parameters and the "
+                 "modes in full; method modal or ml fits through it")
+
+
 def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRealization | None:
     """The paper chain up to the realization, on a window ``check_window`` accepted: scale every
     channel to unit RMS (strain ~1e-5 beside theta ~1e-1) for the least squares, OKID with the
@@ -344,6 +364,12 @@ def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRea
         est.flag(ERROR, f"OKID failed: {exc}")
         return None
     est.quality["okid_fit"] = ok.fit
+    # a spike in one sample stands out in the one-step prediction errors (noise-free data:
+    # they are rounding, and the test has nothing to measure against unless something is off)
+    p = ok.observer_order
+    flag_outliers(est, ok.residual, config.sensors.names, window.t[p:],
+                  float(np.max(ok.residual_rms)) > config.mismatch_floor,
+                  consequence=SPIKE_IN_OKID)
     try:
         real = era(ok.markov, config.era_alpha, config.era_beta,
                    order=config.order or (lambda sv: choose_order(ok.markov, config, est, sv)))

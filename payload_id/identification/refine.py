@@ -48,6 +48,7 @@ import scipy.linalg
 import scipy.signal
 
 from payload_id.identification.estimate import inverse_information
+from payload_id.identification.outliers import flag_outliers
 from payload_id.identification.whiteness import (WHITENESS_ALPHA, WhitenessResult, fit_fraction,
                                                  nonwhite_channels, residual_whiteness)
 from payload_id.model.manipulator import ManipulatorModel, undamped_modes
@@ -494,6 +495,8 @@ def identify_ml(window, config, start=None):
     q["whiteness_p_min"] = float(np.min(res.whiteness.p_value))
     q["whiteness_q_max"] = float(np.max(res.whiteness.statistic))
     noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
+    floor = config.mismatch_floor
+    flag_outliers(est, res.residuals, config.sensors.names, window.t, noise_rel > floor)
     for k, v in enumerate(res.x0):
         q[f"x0:{k}"] = float(v)
     est.order = 2 * model.n_dof
@@ -516,7 +519,6 @@ def identify_ml(window, config, start=None):
         if np.all(np.isfinite(sd_start)) and np.all(sd_start > 0):
             shift = np.abs(theta - [start.mass, start.inertia]) / sd_start
             q["shift_from_modal_sd"] = float(np.max(shift))
-    floor = float(option(config, "mismatch_floor", 1e-5))
     if noise_rel > floor:
         # family-wise level over the channels (Bonferroni): a correct model raises the flag in
         # about alpha of the windows whatever the number of channels

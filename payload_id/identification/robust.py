@@ -68,6 +68,7 @@ import scipy.signal
 import scipy.special
 
 from payload_id.identification.estimate import WEAK, inverse_information
+from payload_id.identification.outliers import flag_outliers
 from payload_id.identification.refine import (SEEN_COLUMN, OutputErrorModel, _lfilter,
                                              chi2_difference)
 
@@ -247,12 +248,14 @@ class _Reduced:
     rank: int
     cols: np.ndarray | None = None   # columns the model predicts (others: profiled nuisance)
     rank_full: int = 0               # rank of the whole basis (residual dof = K - rank_full)
+    residual: np.ndarray | None = None  # (m, K) y_i - fit_i on the whole basis
 
 
 def _fit(b: np.ndarray, y: np.ndarray):
     """The per-channel least-squares fit of ``y`` (m, K) on the columns of ``b`` (K, nb):
     (Gram S, h = y b, eigenvalues and vectors of S on its numerical range, root-coordinates
-    of the data, residual energies |y_i - fit_i|^2 computed directly)."""
+    of the data, residual energies |y_i - fit_i|^2 computed directly, the residuals
+    y_i - fit_i (m, K))."""
     gram = b.T @ b
     h = y @ b
     lam, vec = np.linalg.eigh(gram)
@@ -262,19 +265,19 @@ def _fit(b: np.ndarray, y: np.ndarray):
     coef = (zf / np.sqrt(lam_k)[None, :]) @ vec_k.T         # least-squares coefficients (m, nb)
     e = y - coef @ b.T                                     # direct: no cancellation
     resid2 = np.einsum("ij,ij->i", e, e)
-    return gram, h, lam_k, vec_k, zf, resid2
+    return gram, h, lam_k, vec_k, zf, resid2, e
 
 
 def _reduce(basis: ModalBasis, y: np.ndarray, nuisance: list[int] | None = None) -> _Reduced:
     """Normal equations of the per-channel fit on ``basis``; columns in ``nuisance`` get free
     per-channel coefficients and are profiled out of the metric (Schur complement)."""
     b = basis.b
-    gram, h, lam_k, vec_k, zf, resid2 = _fit(b, y)
+    gram, h, lam_k, vec_k, zf, resid2, e = _fit(b, y)
     yy = np.einsum("ij,ij->i", y, y)
     rank = int(lam_k.size)
     if not nuisance:
         return _Reduced(gram, h, yy, np.sqrt(lam_k)[:, None] * vec_k.T, zf, resid2, rank,
-                        None, rank)
+                        None, rank, e)
     nu = np.asarray(sorted(nuisance))
     skip = set(nu.tolist())
     cols = np.array([c for c in range(b.shape[1]) if c not in skip], dtype=np.intp)
@@ -288,7 +291,7 @@ def _reduce(basis: ModalBasis, y: np.ndarray, nuisance: list[int] | None = None)
     lam2, vec2 = lam2[k2], vec2[:, k2]
     root = np.sqrt(lam2)[:, None] * vec2.T
     z = (heff @ vec2) / np.sqrt(lam2)[None, :]
-    return _Reduced(geff, heff, yy, root, z, resid2, int(k2.sum()), cols, rank)
+    return _Reduced(geff, heff, yy, root, z, resid2, int(k2.sum()), cols, rank, e)
 
 
 def _vp_cost(omega1: float, j1: int, omegas: np.ndarray, model: OutputErrorModel, u, y, w,
@@ -514,6 +517,8 @@ class ModalStageResult:
     alternative: np.ndarray | None = None
     #: :func:`mode_detection` on the last pass's basis (D, limit, dof)
     detection: tuple[float, float, int] = (math.nan, math.nan, 0)
+    #: the last pass's per-channel linear-fit residuals (m, K), whose energies give noise_sd
+    residual: np.ndarray | None = None
 
     @property
     def misfit_z(self) -> float:
@@ -907,7 +912,7 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     energy = _mode_energy(basis, L, f, amps, N)
     return ModalStageResult(theta, cov, mode, w_hat, omega_sd, om_model, sd, misfit, dof, amps,
                             energy, passes, time.perf_counter() - t0, notes, alternative,
-                            detection)
+                            detection, red.residual)
 
 
 def _mode_energy(basis: ModalBasis, L, f, amps, N) -> np.ndarray:
@@ -1148,15 +1153,18 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
     if math.isfinite(res.detection[0]):
         q["mode_detection_chi2"], q["mode_detection_limit"] = res.detection[:2]
     noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
+    floor = config.mismatch_floor
     for note in res.notes:
         est.flag(WARN, note)
+    if res.residual is not None:
+        flag_outliers(est, res.residual, config.sensors.names, window.t,
+                      _stat_tests_apply(noise_rel, floor))
     if not est.set_payload(theta[0], theta[1], res.covariance):
         return
     est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
                          config.max_relative_sd)
     if est.status == ERROR:
         return
-    floor = float(option(config, "mismatch_floor", 1e-5))
     if _stat_tests_apply(noise_rel, floor):
         zmax = float(option(config, "max_misfit_z", 5.0))
         gmax = float(option(config, "max_frequency_gap_sd", 5.0))

@@ -1,0 +1,138 @@
+"""Outlying samples (payload_id.identification.outliers) and their flag in every method."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from payload_id.identification import IdentifierConfig, Window, identify
+from payload_id.identification.outliers import (_median_rows, outlier_limit, outlier_text,
+                                                 outlying_samples)
+from payload_id.model import PAPER_PLANT, ManipulatorModel, full_state_sensors
+from payload_id.simulation import PaperBurst, add_noise, simulate
+
+M, K = 6, 1800
+NAMES = [f"ch{i}" for i in range(M)]
+
+
+def test_injected_spikes_are_found_where_they_are_and_nothing_else():
+    rng = np.random.default_rng(3)
+    r = rng.standard_normal((M, K)) * np.arange(1, M + 1)[:, None]  # channel i: SD i + 1
+    r[2, 700] += 8.0 * 3          # 8 SD
+    r[4, 1200] -= 20.0 * 5        # 20 SD, negative
+    out = outlying_samples(r)
+    assert out.count == 2
+    assert [ix.tolist() for ix in out.index] == [[], [], [700], [], [1200], []]
+    assert out.z[2][0] == pytest.approx(8.0, rel=0.1) and out.z[4][0] == pytest.approx(20.0, rel=0.1)
+    # the robust scale is each channel's SD, spike or not
+    assert np.allclose(out.scale, np.arange(1, M + 1), rtol=0.06)
+    assert out.z_max == pytest.approx(out.z[4][0])
+    text = outlier_text(out, NAMES, np.arange(K) * 1e-3)
+    # the larger outlier's channel first, with its time
+    assert text.index("ch4: 1 sample(s), t = 1.2 s") < text.index("ch2: 1 sample(s), t = 0.7 s")
+    assert f"{outlier_limit(M * K):.3g}" in text
+
+
+def test_a_huge_spike_does_not_hide_behind_the_scale_it_inflates():
+    rng = np.random.default_rng(4)
+    r = rng.standard_normal((1, K))
+    r[0, 10] = 1e6
+    out = outlying_samples(r)
+    assert out.index[0].tolist() == [10] and out.z[0][0] > 9e5
+    assert out.scale[0] == pytest.approx(1.0, rel=0.06)  # the SD (np.std would give 23.6)
+
+
+def test_family_wise_false_alarm_rate_is_alpha():
+    """Gaussian windows: P(any outlier) = 1 - (1 - alpha / n)^n ~ 1 - exp(-alpha); at alpha 0.5
+    that is 0.39, a rate 400 windows measure to +-0.025 (1 SD); at the default 1e-3, 3 in 3000."""
+    rng = np.random.default_rng(5)
+    hits = [outlying_samples(rng.standard_normal((M, K)), alpha=0.5).count > 0
+            for _ in range(400)]
+    assert 0.31 < np.mean(hits) < 0.47
+    hits = sum(outlying_samples(rng.standard_normal((M, K))).count > 0 for _ in range(3000))
+    assert hits <= 10  # Poisson(3): P(> 10) = 3e-4
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 1800, 1799])
+def test_row_median_is_numpys(k):
+    x = np.random.default_rng(k).standard_normal((3, k))
+    x[1, 0] = 1e300
+    assert np.array_equal(_median_rows(x), np.median(x, axis=1))
+
+
+def test_constant_or_exact_residual_has_no_outliers():
+    r = np.zeros((2, 100))
+    r[1] = 5.0
+    out = outlying_samples(r)
+    assert out.count == 0 and out.z_max == 0.0
+    assert outlier_text(out, ["a", "b"], np.arange(100.0)) is None
+
+
+# --- in the methods -------------------------------------------------------------------------
+
+SENSORS = full_state_sensors(2)
+
+
+@pytest.fixture(scope="module")
+def record():
+    return simulate(ManipulatorModel(PAPER_PLANT), SENSORS, PaperBurst(), 1.8, 1e-3)
+
+
+def _window(rec, noise: float, spike_sd: float = 0.0, channel: int = 1, k: int = 937):
+    y = add_noise(rec.y, noise, 1)[0] if noise else rec.y.copy()
+    rms = np.sqrt(np.mean(rec.y**2, axis=1))
+    y[channel, k] += spike_sd * (noise if noise else 1.0) * rms[channel]
+    return Window(rec.t, rec.tau, y, SENSORS.names)
+
+
+def _sd_off(est) -> float:
+    return max(abs(est.mass - 100.0) / est.sd_mass, abs(est.inertia - 200.0) / est.sd_inertia)
+
+
+@pytest.mark.parametrize("method", ["modal", "ml", "frequency"])
+def test_clean_noisy_window_has_no_outlier_flag(record, method):
+    est = identify(_window(record, 0.05), IdentifierConfig(PAPER_PLANT, SENSORS, method=method))
+    q = est.quality
+    assert est.status == "OK", est.reasons
+    assert q["outlier_samples"] == 0 and 3.0 < q["outlier_z_max"] < q["outlier_z_limit"]
+
+
+@pytest.mark.parametrize("method", ["modal", "ml", "frequency"])
+@pytest.mark.parametrize("spike_sd", [10.0, 100.0])
+def test_a_spike_in_noisy_data_is_a_warn_naming_channel_and_time(record, method, spike_sd):
+    """Before: OK with no word of it (the estimates stayed right, as they do now)."""
+    est = identify(_window(record, 0.05, spike_sd),
+                   IdentifierConfig(PAPER_PLANT, SENSORS, method=method))
+    assert est.status == "WARN"
+    (reason,) = est.reasons
+    assert reason.startswith("outlying samples") and "eta_1: 1 sample(s), t = 0.937 s" in reason
+    assert est.quality["outlier_samples"] == 1
+    assert _sd_off(est) < 4.0
+
+
+@pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
+def test_a_spike_in_noise_free_data_is_found_by_every_method(record, method):
+    """Noise-free: the residuals are rounding, so the spike alone opens the statistical tests
+    (the paper chain's on its OKID prediction errors)."""
+    w = _window(record, 0.0, spike_sd=0.5)   # half the channel's RMS, one sample
+    est = identify(w, IdentifierConfig(PAPER_PLANT, SENSORS, method=method))
+    text = next(r for r in est.reasons if r.startswith("outlying samples"))
+    # the channel with the spike is named first, at its time
+    assert text.split("): ", 1)[1].startswith("eta_1: ")
+    assert "t = 0.937 s" in text
+    if method != "paper":
+        assert est.status == "WARN" and _sd_off(est) < 4.0
+
+
+def test_frequency_method_failing_on_a_gross_spike_says_it_was_there(record):
+    """A 1000-SD spike takes over its unit-RMS channel in the subspace start, which then finds
+    no mode: the ERROR names the spike (from the frequency-free columns' residual)."""
+    est = identify(_window(record, 0.05, 1000.0),
+                   IdentifierConfig(PAPER_PLANT, SENSORS, method="frequency"))
+    assert est.status == "ERROR" and math.isnan(est.mass)
+    assert est.reasons[0].startswith("frequency method failed")
+    assert "eta_1: 1 sample(s), t = 0.937 s" in est.reasons[1]
+    modal = identify(_window(record, 0.05, 1000.0),
+                     IdentifierConfig(PAPER_PLANT, SENSORS, method="modal"))
+    assert modal.status == "WARN" and _sd_off(modal) < 4.0
