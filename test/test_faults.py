@@ -13,6 +13,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import math
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -289,12 +290,11 @@ def test_dead_channel_is_an_error_in_every_window(clean, tmp_path):
     assert [w.status for w in res.windows] == ["ERROR"] * 4 and res.estimates == []
 
 
-@pytest.mark.parametrize("method", ["paper", "modal"])
+@pytest.mark.parametrize("method", ["modal", "ml"])
 def test_one_sample_spike_is_a_warn_naming_channel_and_time(clean, method, tmp_path):
     """A glitch of half the channel's range in one eta_1 sample of the 2nd burst: that
-    window is WARN with the channel and the time (every method; test_outliers.py has the
-    others), the rest stay OK. modal fits through it (estimate exact); the paper chain's OKID
-    takes it in full, WARN either way."""
+    window is WARN with the channel and the sample (modal, ml and frequency;
+    test_outliers.py has the last), the rest stay OK, every estimate exact."""
     def spike(v):
         v = v.copy()
         v[6400] += 0.5 * np.max(np.abs(v))
@@ -308,8 +308,12 @@ def test_one_sample_spike_is_a_warn_naming_channel_and_time(clean, method, tmp_p
     windows = [d for d in diagnostics(pubs) if status_of(d) != "final"]
     assert [status_of(d) for d in windows] == ["OK", "WARN", "OK", "OK"]
     assert "outlying samples" in windows[1].message
-    assert "): eta_1: " in windows[1].message and "t = 6.4 s" in windows[1].message
-    assert all(exact(e) for k, e in enumerate(est) if k != 1 or method == "modal")
+    # the window's 1800 samples end at 6.8 s: sample 6400 of the run is its sample 1399
+    assert "): eta_1: " in windows[1].message
+    assert "sample 1399 (1.399 s into the window" in windows[1].message
+    share = re.search(r"they carry ([0-9.]+) % of its residual energy", windows[1].message)
+    assert share and float(share.group(1)) > 90  # noise-free: the spike is all the residual
+    assert all(exact(e) for e in est)
     _, res = replay_messages(msgs, tmp_path, "spike", **params)
     assert [w.status for w in res.windows] == ["OK", "WARN", "OK", "OK"]
     assert any(r.startswith("outlying samples") for r in res.windows[1].reasons)

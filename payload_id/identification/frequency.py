@@ -76,12 +76,6 @@ SD_FLOOR = 1e-10
 RESTART_GAP_SD = 5.0
 
 
-#: what an outlying sample does to the method when it failed (the outliers are then measured
-#: on the residual of the frequency-free columns, :func:`rigid_residual`)
-SPIKE_IN_START = ("Scaled to unit RMS for the subspace start, such a channel is the spike alone, "
-                  "which can make the start fail; method modal or ml fits through it")
-
-
 class FrequencyMethodError(ValueError):
     """The window does not determine the payload through the frequency method; ``modes``: the
     flexible modes whose start the passes abandoned (empty when the error is not about one)."""
@@ -225,15 +219,6 @@ class WindowBasis:
             z[:, b0], z[:, b0 + 1], z[:, b0 + 2], z[:, b0 + 3] = c, sn, fk, gk
             z[:, d0], z[:, d0 + 1], z[:, d0 + 2], z[:, d0 + 3] = dc, ds, dfk, dgk
         return z, n0 + 4 * f
-
-
-def rigid_residual(model: OutputErrorModel, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """y - its least-squares fit (m, K) on the frequency-free columns of :class:`WindowBasis`
-    (rigid 1, t, F_0, G_0, tau with accelerometers): what remains is the vibration and the
-    noise, against which a gross spike still stands out (no frequency needs to be known)."""
-    basis = WindowBasis(model, u, 0)
-    z = basis.buffer[:, :basis.n_fixed]
-    return y - np.linalg.lstsq(z, y.T, rcond=None)[0].T @ z.T
 
 
 def _pinv_sym(g: np.ndarray, rel: float = 1e-12) -> tuple[np.ndarray, int]:
@@ -841,9 +826,6 @@ def identify_frequency(window, config) -> Estimate:
                                          subspace_rows(window.y.shape[0], 2 * model.n_dof))))
     except (FrequencyMethodError, np.linalg.LinAlgError, ValueError) as exc:
         est.flag(ERROR, f"frequency method failed: {exc}")
-        # a gross spike takes over its channel in the start (unit RMS): say so when there is one
-        flag_outliers(est, rigid_residual(model, window.tau, window.y), config.sensors.names,
-                      window.t, True, consequence=SPIKE_IN_START)
         return est
     identified = {j: (complex(-model.zeta * w, w * math.sqrt(1 - model.zeta ** 2)), "")
                   for j, w in res.fit.omegas.items()}
@@ -860,7 +842,7 @@ def identify_frequency(window, config) -> Estimate:
         q[f"omega_identified:{j}"] = w
         q[f"omega_identified_sd:{j}"] = res.fit.sd[j]
     noise_rel = est.record_noise(config.sensors.names, res.fit.noise_sd, window.y)
-    flag_outliers(est, res.residual, config.sensors.names, window.t,
+    flag_outliers(est, res.residual, config.sensors.names, model.dt,
                   noise_rel > config.mismatch_floor)
     if not est.set_payload(res.theta[0], res.theta[1], res.covariance):
         return est

@@ -30,15 +30,13 @@ import numpy as np
 class OkidResult:
     """observer_markov: (p+1) blocks, block 0 is (m, r), blocks 1..p are (m, r+m);
     markov: system Markov parameters Y_0..Y_{count-1}, shape (count, m, r);
-    residual_rms: RMS one-step prediction error per output; fit: 1 - |e| / |y| (0..1);
-    residual: the one-step prediction errors (m, l - p) of samples p .. l-1."""
+    residual_rms: RMS one-step prediction error per output; fit: 1 - |e| / |y| (0..1)."""
 
     observer_markov: list[np.ndarray]
     markov: np.ndarray
     residual_rms: np.ndarray
     fit: float
     observer_order: int
-    residual: np.ndarray
 
 
 def observer_regressor(u: np.ndarray, y: np.ndarray, p: int,
@@ -86,7 +84,7 @@ def okid(u: np.ndarray, y: np.ndarray, observer_order: int, n_markov: int,
     d = ybar[:, :r] if direct_feedthrough else np.zeros((m, r))
     blocks = [d] + [ybar[:, r0 + (i - 1) * (r + m): r0 + i * (r + m)] for i in range(1, p + 1)]
     markov = system_markov(blocks, n_markov, r, m)
-    return OkidResult(blocks, markov, np.sqrt(np.mean(resid**2, axis=1)), fit, p, resid)
+    return OkidResult(blocks, markov, np.sqrt(np.mean(resid**2, axis=1)), fit, p)
 
 
 def system_markov(blocks: list[np.ndarray], count: int, r: int, m: int) -> np.ndarray:

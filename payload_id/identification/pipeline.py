@@ -16,7 +16,6 @@ from payload_id.identification.era import EraResult, era, select_order
 from payload_id.identification.estimate import ERROR, WARN, Estimate, IdentificationError
 from payload_id.identification.modal import extract_modes
 from payload_id.identification.okid import OkidResult, okid
-from payload_id.identification.outliers import flag_outliers
 from payload_id.identification.payload import payload_equations, solve_payload
 from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.parameters import PlantParameters
@@ -341,14 +340,6 @@ class PaperRealization:
     era: EraResult
 
 
-#: what an outlying sample does to the paper chain (its OKID least squares has no weights)
-SPIKE_IN_OKID = ("The channel listed first holds it: the prediction errors of the next p "
-                 "(observer order) samples show it in every channel too, as the observer feeds "
-                 "the outputs back. OKID's least "
-                 "squares weighs every sample alike, so it enters the Markov parameters and the "
-                 "modes in full; method modal or ml fits through it")
-
-
 def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRealization | None:
     """The paper chain up to the realization, on a window ``check_window`` accepted: scale every
     channel to unit RMS (strain ~1e-5 beside theta ~1e-1) for the least squares, OKID with the
@@ -364,12 +355,6 @@ def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRea
         est.flag(ERROR, f"OKID failed: {exc}")
         return None
     est.quality["okid_fit"] = ok.fit
-    # a spike in one sample stands out in the one-step prediction errors (noise-free data:
-    # they are rounding, and the test has nothing to measure against unless something is off)
-    p = ok.observer_order
-    flag_outliers(est, ok.residual, config.sensors.names, window.t[p:],
-                  float(np.max(ok.residual_rms)) > config.mismatch_floor,
-                  consequence=SPIKE_IN_OKID)
     try:
         real = era(ok.markov, config.era_alpha, config.era_beta,
                    order=config.order or (lambda sv: choose_order(ok.markov, config, est, sv)))

@@ -496,7 +496,7 @@ def identify_ml(window, config, start=None):
     q["whiteness_q_max"] = float(np.max(res.whiteness.statistic))
     noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
     floor = config.mismatch_floor
-    flag_outliers(est, res.residuals, config.sensors.names, window.t, noise_rel > floor)
+    flag_outliers(est, res.residuals, config.sensors.names, model.dt, noise_rel > floor)
     for k, v in enumerate(res.x0):
         q[f"x0:{k}"] = float(v)
     est.order = 2 * model.n_dof

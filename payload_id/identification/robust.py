@@ -1157,7 +1157,7 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
     for note in res.notes:
         est.flag(WARN, note)
     if res.residual is not None:
-        flag_outliers(est, res.residual, config.sensors.names, window.t,
+        flag_outliers(est, res.residual, config.sensors.names, model.dt,
                       _stat_tests_apply(noise_rel, floor))
     if not est.set_payload(theta[0], theta[1], res.covariance):
         return
