@@ -390,3 +390,22 @@ def test_subspace_rows_hold_the_states_and_one_channel_is_refused() -> None:
     est = identify(w, IdentifierConfig(PAPER_PLANT, sensors, method="frequency"))
     assert est.status == "ERROR" and math.isnan(est.mass)
     assert "needs at least two output channels" in est.reasons[0], est.reasons
+
+
+def test_an_indefinite_fisher_inverse_is_a_singular_pass_not_a_math_error() -> None:
+    """A 1000-SD spike in acc_2 of a 2 ms window cut from a run: a pass's inverse Fisher
+    information had a negative diagonal, and the SD's math.sqrt ended the method in 'frequency
+    method failed: math domain error' (found by a review). Treated like a singular one (no step,
+    infinite SD), the next passes converge: right estimate, the spike named."""
+    dt = 2e-3
+    rec = simulate(ManipulatorModel(PAPER_PLANT), ACCELEROMETERS, PaperBurst(period=2.0), 6.0, dt)
+    sl = slice(1250, 2150)
+    y = add_noise(rec.y[:, sl], 0.01, 7)[0]
+    ch = ACCELEROMETERS.names.index("acc_2")
+    y[ch, 265] += 1000 * 0.01 * np.sqrt(np.mean(rec.y[ch, sl] ** 2))
+    est = identify(Window(rec.t[sl], rec.tau[sl], y, ACCELEROMETERS.names), _cfg(ACCELEROMETERS))
+    assert est.status == "WARN"
+    (reason,) = est.reasons
+    assert reason.startswith("outlying samples") and "acc_2: 1 sample(s) beyond it" in reason
+    assert abs(est.mass - TRUTH[0]) < 3 * est.sd_mass
+    assert abs(est.inertia - TRUTH[1]) < 3 * est.sd_inertia

@@ -36,12 +36,12 @@ def test_injected_spikes_are_found_where_they_matter_and_nothing_else():
     assert out.z_max == pytest.approx(out.z[4][0])
     text = outlier_text(every, NAMES, 1e-3)
     # the larger outlier's channel first, with its sample index and time into the window
-    assert text.index("ch4: 1 sample(s), sample 1200 (1.2 s into the window, ") \
-        < text.index("ch2: 1 sample(s), sample 700 (0.7 s into the window, ")
+    assert text.index("ch4: 1 sample(s) beyond it: sample 1200 (1.2 s into the window, ") \
+        < text.index("ch2: 1 sample(s) beyond it: sample 700 (0.7 s into the window, ")
     assert f"{outlier_limit(M * K):.3g}" in text
     raise_pct = 100 * (1 / math.sqrt(1 - every.share[4]) - 1)
-    assert (f"they carry {100 * every.share[4]:.3g} % of its residual energy (its noise SD "
-            f"{raise_pct:.3g} % larger with them)") in text
+    assert (f"they carry {100 * every.share[4]:.3g} % of its residual energy (its estimated "
+            f"noise SD {raise_pct:.3g} % larger with them)") in text
 
 
 def test_a_huge_spike_does_not_hide_behind_the_scale_it_inflates():
@@ -74,6 +74,25 @@ def test_heavier_tailed_noise_is_not_a_spike():
     assert sum(o.z_max > o.limit for o in outs) > 50
     assert sum(o.count > 0 for o in outs) == 0
     assert max(float(np.max(o.share)) for o in outs) < OUTLIER_SHARE  # 0.069 here
+
+
+def test_bit_flip_sized_glitch_and_empty_window():
+    rng = np.random.default_rng(8)
+    r = rng.standard_normal((2, K))
+    r[1, 3] = 1e160           # its square overflows a float
+    out = outlying_samples(r)
+    assert out.index[1].tolist() == [3] and out.share[1] == pytest.approx(1.0)
+    empty = outlying_samples(np.zeros((3, 0)))
+    assert empty.count == 0 and empty.z_max == 0.0
+
+
+def test_several_samples_beyond_the_limit_are_listed_largest_first():
+    rng = np.random.default_rng(9)
+    r = rng.standard_normal((1, K))
+    r[0, [10, 20, 30, 40, 50]] = [40.0, -60.0, 50.0, 45.0, 55.0]
+    text = outlier_text(outlying_samples(r), ["a"], 1e-3)
+    assert "a: 5 sample(s) beyond it, the largest: sample 20 (0.02 s into the window, " in text
+    assert ", and 2 more;" in text
 
 
 def test_non_finite_channel_does_not_hide_the_others():
@@ -139,7 +158,7 @@ def test_a_spike_in_noisy_data_is_a_warn_naming_channel_and_time(record, method,
     assert est.status == "WARN"
     (reason,) = est.reasons
     assert reason.startswith("outlying samples")
-    assert "eta_1: 1 sample(s), sample 937 (0.937 s into the window, " in reason
+    assert "eta_1: 1 sample(s) beyond it: sample 937 (0.937 s into the window, " in reason
     assert est.quality["outlier_samples"] == 1
     assert _sd_off(est) < 4.0
 
@@ -176,4 +195,4 @@ def test_gross_spike_fails_the_frequency_method_and_modal_fits_through_it(record
     assert est.status == "ERROR" and math.isnan(est.mass)
     modal = identify(w, IdentifierConfig(PAPER_PLANT, SENSORS, method="modal"))
     assert modal.status == "WARN" and _sd_off(modal) < 4.0
-    assert "eta_1: 1 sample(s), sample 937 " in modal.reasons[0]
+    assert "eta_1: 1 sample(s) beyond it: sample 937 " in modal.reasons[0]

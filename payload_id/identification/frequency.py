@@ -259,6 +259,9 @@ def fit_frequencies(basis: WindowBasis, y: np.ndarray, omegas: dict[int, float])
     fisher = np.einsum("ika,kalb,ilb,i->kl", cm, sdd.reshape(f, 4, f, 4), cm, 1.0 / s2)
     try:
         cov = inverse_information(fisher)
+        if not np.all(np.diag(cov) > 0):
+            # numerically singular: an indefinite inverse (a negative variance) says no more
+            raise np.linalg.LinAlgError
         step = cov @ grad
     except np.linalg.LinAlgError:
         cov, step = np.full((f, f), np.inf), np.zeros(f)

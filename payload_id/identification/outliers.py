@@ -11,7 +11,9 @@ with the residual's median mu_i and robust scale
 
 sample k is beyond the limit when |r_ik - mu_i| / s_i exceeds the two-sided Gaussian quantile
 at ``alpha / (2 m K)`` (Bonferroni over the window's m K samples: Gaussian noise exceeds it in
-about ``alpha`` of the windows, whatever their size). Such samples are reported only where
+about ``alpha`` of the windows, from a few hundred samples per channel on; below that the
+scale's own scatter, about 1.1 / sqrt(K), raises the rate: 1.2 % of Gaussian windows are
+reported at 4 x 100 samples, 0.3 % at 6 x 200, 0.01 % at 4 x 300). Such samples are reported only where
 they matter: when they carry at least :data:`OUTLIER_SHARE` of the channel's residual energy,
 i.e. when they raise its noise SD by 5 % or more (a spike of 30 noise SDs in a 1.8 s window
 carries a third; one of 10 SDs, 6 %, is recorded and not reported). Noise with heavier tails
@@ -95,7 +97,7 @@ def outlying_samples(residuals: np.ndarray, alpha: float = OUTLIER_ALPHA,
     shares = np.zeros(m)
     limit = outlier_limit(m * K, alpha)
     finite = np.all(np.isfinite(r), axis=1)
-    if not finite.any():
+    if K == 0 or not finite.any():
         return Outliers(tuple(index), tuple(zs), np.full(m, np.nan), shares, limit, 0.0)
     rf = r[finite]
     dev = np.abs(rf - _median_rows(rf)[:, None])
@@ -107,12 +109,15 @@ def outlying_samples(residuals: np.ndarray, alpha: float = OUTLIER_ALPHA,
     z = dev / scale[rows][:, None]
     z_max = float(np.max(z)) if z.size else 0.0
     if z_max > limit:
-        energy = np.einsum("ij,ij->i", dev, dev)
-        for zr, dr, e, i in zip(z, dev, energy, rows):
+        # the energies in robust units, capped so that a bit-flip-sized glitch cannot overflow
+        # its square (a 1e154 residual did): the share is a ratio, the units drop out
+        zc = np.minimum(z, 1e100)
+        energy = np.einsum("ij,ij->i", zc, zc)
+        for zr, zcr, e, i in zip(z, zc, energy, rows):
             ix = np.flatnonzero(zr > limit)
             if not ix.size:
                 continue
-            shares[i] = float(dr[ix] @ dr[ix]) / e
+            shares[i] = float(zcr[ix] @ zcr[ix]) / e
             if shares[i] >= share:
                 order = np.argsort(-zr[ix], kind="stable")
                 index[i], zs[i] = ix[order], zr[ix][order]
@@ -130,8 +135,9 @@ CAUSES = ("Possible causes: a spike or glitch in the data, noise with heavier ta
 def outlier_text(out: Outliers, names: Sequence[str], dt: float) -> str | None:
     """The WARN text naming each channel with reported outlying samples (count, the largest
     ones as sample index and time into the window, ``dt`` [s] per sample, with their robust z;
-    their share of its residual energy and how much they raise its noise SD; the channel with
-    the largest first), or None when there are none."""
+    their share of its residual energy and how much they raise its estimated noise SD; the
+    channel with the largest first), or None when there are none. A glitch's z is that of the
+    fit's residual, which has absorbed part of it (a 1000-SD spike reads 430-1000)."""
     if out.count == 0:
         return None
     parts = []
@@ -143,10 +149,11 @@ def outlier_text(out: Outliers, names: Sequence[str], dt: float) -> str | None:
                            for k, zk in zip(ix[:LISTED], z[:LISTED]))
         more = f", and {ix.size - LISTED} more" if ix.size > LISTED else ""
         sh = float(out.share[i])
-        raised = (f" (its noise SD {100.0 * (1.0 / np.sqrt(1.0 - sh) - 1.0):.3g} % larger with "
-                  f"them)" if sh < 0.99 else "")
-        parts.append(f"{names[i]}: {ix.size} sample(s), {listed}{more}; they carry "
-                     f"{100.0 * sh:.3g} % of its residual energy{raised}")
+        raised = (f" (its estimated noise SD {100.0 * (1.0 / np.sqrt(1.0 - sh) - 1.0):.3g} % "
+                  f"larger with them)" if sh < 0.99 else "")
+        which = "" if ix.size == 1 else ", the largest"
+        parts.append(f"{names[i]}: {ix.size} sample(s) beyond it{which}: {listed}{more}; they "
+                     f"carry {100.0 * sh:.3g} % of its residual energy{raised}")
     return ("outlying samples, in robust noise SDs from the fit (the limit for this window is "
             f"{out.limit:.3g}): " + "; ".join(parts) + ". " + CAUSES)
 
