@@ -313,6 +313,10 @@ def test_one_sample_spike_is_a_warn_naming_channel_and_time(clean, method, tmp_p
     assert "sample 1399 (1.399 s into the window" in windows[1].message
     share = re.search(r"they carry ([0-9.]+) % of its residual energy", windows[1].message)
     assert share and float(share.group(1)) > 90  # noise-free: the spike is all the residual
+    # the numbers are diagnostic values too (for a plot of the data quality)
+    counts = [int(dict(d.values)["outlier_samples"]) for d in windows]
+    assert counts[0] == counts[2] == counts[3] == 0 and counts[1] >= 1
+    assert float(dict(windows[1].values)["outlier_energy_share"]) > 0.9
     assert all(exact(e) for e in est)
     _, res = replay_messages(msgs, tmp_path, "spike", **params)
     assert [w.status for w in res.windows] == ["OK", "WARN", "OK", "OK"]

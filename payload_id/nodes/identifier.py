@@ -567,7 +567,8 @@ class IdentifierNode:
                 ("mass", _fmt(est.mass)), ("inertia", _fmt(est.inertia)),
                 ("sd_mass", _fmt(est.sd_mass)), ("sd_inertia", _fmt(est.sd_inertia)),
                 ("n_samples", _fmt(est.n_samples))]
-        for key in ("condition", "frequency_mismatch", "input_persistency", "tau_rms"):
+        for key in ("condition", "frequency_mismatch", "input_persistency", "tau_rms",
+                    "outlier_samples", "outlier_energy_share"):
             if key in q:
                 vals.append((key, _fmt(q[key])))
         return vals
