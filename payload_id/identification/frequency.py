@@ -778,7 +778,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         # periodogram instead, as the modal stage does; another mode whose start was lost
         # enters at the model's frequency instead
         rms = np.sqrt(np.mean(y**2, axis=1))
-        w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], True, {})
+        w1 = _coarse_frequency(model, u, y, 1.0 / np.where(rms > 0, rms, 1.0), bands[0], {})
         start = {j: w for j, w in started.items() if j not in exc.modes}
         run = _passes(model, basis, y, {**start, 1: w1}, count)
     gaps = _gaps(run.fit, run.omega_model)

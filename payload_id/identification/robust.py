@@ -596,7 +596,7 @@ def _band_peak(freq: np.ndarray, p: np.ndarray, band) -> tuple[float, float]:
     return float(freq[sel][k]), float(p[sel][k])
 
 
-def _coarse_frequency(model, u, y, w, band, tau_col, cache) -> float:
+def _coarse_frequency(model, u, y, w, band, cache) -> float:
     """Peak of the weighted residual periodogram after the rigid + quasi-static fit."""
     freq, p = _residual_periodogram(model, u, y, w, cache)
     return _band_peak(freq, p, band)[0]
@@ -651,10 +651,11 @@ def _dominant_modes(model, u, y, w, freq, p, mode: int, band, rigid_frequency: f
             continue
         lo, hi = _omega_band(model, j, rigid_frequency)
         lo, hi = (max(lo, band[1]), min(hi, 0.98 * nyq)) if j > mode else (lo, min(hi, band[0]))
-        sel = (freq >= lo) & (freq <= hi)
-        if not sel.any() or not p[sel].max() > p_mode:
+        if not np.any((freq >= lo) & (freq <= hi)):
             continue
-        peak = float(freq[sel][int(np.argmax(p[sel]))])
+        peak, power = _band_peak(freq, p, (lo, hi))
+        if not power > p_mode:
+            continue
         out[j] = _first_search(model, u, y, w, j, (lo, hi), np.zeros(model.n_dof), [j], [0, j],
                                peak, cache)
     return out
