@@ -846,7 +846,7 @@ def identify_frequency(window, config) -> Estimate:
         q[f"omega_identified_sd:{j}"] = res.fit.sd[j]
     noise_rel = est.record_noise(config.sensors.names, res.fit.noise_sd, window.y)
     flag_outliers(est, res.residual, config.sensors.names, model.dt,
-                  noise_rel > config.mismatch_floor)
+                  config.residual_tests_apply(noise_rel))
     if not est.set_payload(res.theta[0], res.theta[1], res.covariance):
         return est
     est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),

@@ -140,6 +140,13 @@ class IdentifierConfig:
         """The ``mismatch_floor`` option, default :data:`MISMATCH_FLOOR`."""
         return float(self.options.get("mismatch_floor", MISMATCH_FLOOR))
 
+    def residual_tests_apply(self, noise_rel: float) -> bool:
+        """Whether the statistical tests on a fit's residual (misfit, whiteness, outliers) have
+        anything to measure: its residual-to-signal ratio ``noise_rel`` (as
+        :meth:`Estimate.record_noise` returns it) is above :attr:`mismatch_floor`; below it
+        the fit is exact up to the model's numerical floor (noise-free data)."""
+        return noise_rel > self.mismatch_floor
+
     def replace(self, **changes: Any) -> "IdentifierConfig":
         return replace(self, **changes)
 

@@ -495,8 +495,8 @@ def identify_ml(window, config, start=None):
     q["whiteness_p_min"] = float(np.min(res.whiteness.p_value))
     q["whiteness_q_max"] = float(np.max(res.whiteness.statistic))
     noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
-    floor = config.mismatch_floor
-    flag_outliers(est, res.residuals, config.sensors.names, model.dt, noise_rel > floor)
+    tests_apply = config.residual_tests_apply(noise_rel)
+    flag_outliers(est, res.residuals, config.sensors.names, model.dt, tests_apply)
     for k, v in enumerate(res.x0):
         q[f"x0:{k}"] = float(v)
     est.order = 2 * model.n_dof
@@ -519,7 +519,7 @@ def identify_ml(window, config, start=None):
         if np.all(np.isfinite(sd_start)) and np.all(sd_start > 0):
             shift = np.abs(theta - [start.mass, start.inertia]) / sd_start
             q["shift_from_modal_sd"] = float(np.max(shift))
-    if noise_rel > floor:
+    if tests_apply:
         # family-wise level over the channels (Bonferroni): a correct model raises the flag in
         # about alpha of the windows whatever the number of channels
         text = nonwhite_channels(res.whiteness, res.fit, config.sensors.names,

@@ -510,6 +510,8 @@ class ModalStageResult:
     energy: np.ndarray
     passes: int
     seconds: float
+    #: the last pass's per-channel linear-fit residuals (m, K), whose energies give noise_sd
+    residual: np.ndarray
     notes: list[str] = field(default_factory=list)
     #: a second local minimum of the first pass that fitted about as well (cost within
     #: AMBIGUOUS_START_RATIO of the best's): the payload may not be determined (see
@@ -517,8 +519,6 @@ class ModalStageResult:
     alternative: np.ndarray | None = None
     #: :func:`mode_detection` on the last pass's basis (D, limit, dof)
     detection: tuple[float, float, int] = (math.nan, math.nan, 0)
-    #: the last pass's per-channel linear-fit residuals (m, K), whose energies give noise_sd
-    residual: np.ndarray | None = None
 
     @property
     def misfit_z(self) -> float:
@@ -912,8 +912,8 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     L, f = L[0], f[0]
     energy = _mode_energy(basis, L, f, amps, N)
     return ModalStageResult(theta, cov, mode, w_hat, omega_sd, om_model, sd, misfit, dof, amps,
-                            energy, passes, time.perf_counter() - t0, notes, alternative,
-                            detection, red.residual)
+                            energy, passes, time.perf_counter() - t0, red.residual, notes,
+                            alternative, detection)
 
 
 def _mode_energy(basis: ModalBasis, L, f, amps, N) -> np.ndarray:
@@ -1053,11 +1053,6 @@ def model_modes(model: OutputErrorModel, theta, identified: dict[int, tuple[comp
     return out
 
 
-def _stat_tests_apply(noise_rel: float, floor: float) -> bool:
-    """Statistical misfit tests are meaningful only above the numerical floor of the model."""
-    return noise_rel > floor
-
-
 def identify_modal(window, config, checked_dt: float | None = None):
     """``identify(window, config)`` for ``method="modal"``: see the module docstring.
 
@@ -1154,19 +1149,17 @@ def _fill_modal(est, res: ModalStageResult, model: OutputErrorModel, config, win
     if math.isfinite(res.detection[0]):
         q["mode_detection_chi2"], q["mode_detection_limit"] = res.detection[:2]
     noise_rel = est.record_noise(config.sensors.names, res.noise_sd, window.y)
-    floor = config.mismatch_floor
+    tests_apply = config.residual_tests_apply(noise_rel)
     for note in res.notes:
         est.flag(WARN, note)
-    if res.residual is not None:
-        flag_outliers(est, res.residual, config.sensors.names, model.dt,
-                      _stat_tests_apply(noise_rel, floor))
+    flag_outliers(est, res.residual, config.sensors.names, model.dt, tests_apply)
     if not est.set_payload(theta[0], theta[1], res.covariance):
         return
     est.flag_uncertainty(max(est.sd_mass / est.mass, est.sd_inertia / est.inertia),
                          config.max_relative_sd)
     if est.status == ERROR:
         return
-    if _stat_tests_apply(noise_rel, floor):
+    if tests_apply:
         zmax = float(option(config, "max_misfit_z", 5.0))
         gmax = float(option(config, "max_frequency_gap_sd", 5.0))
         if res.misfit_z > zmax:
