@@ -271,18 +271,28 @@ class Context:
 
 
 def _log_method(level: str):
-    return lambda self, message, **kw: self.records.append((level, message))
+    def log(self, message, **kw):
+        # rcutils_logger.py (Humble): a call site is (function, file, line, bytecode offset) of
+        # the first caller outside rclpy; logging from one site at another severity raises
+        f = sys._getframe(1)
+        site = (f.f_code.co_name, f.f_code.co_filename, f.f_lineno, f.f_lasti)
+        if self.sites.setdefault(site, level) != level:
+            raise ValueError("Logger severity cannot be changed between calls.")
+        self.records.append((level, message))
+    return log
 
 
 class Logger:
-    """RcutilsLogger: debug/info/warning/warn/error/fatal (rcutils_logger.py:323-349)."""
+    """RcutilsLogger: debug/info/warning/warn/error/fatal (rcutils_logger.py:323-349), with its
+    one-severity-per-call-site rule (rcutils_logger.py:287-290)."""
 
     def __init__(self) -> None:
         self.records: list[tuple[str, str]] = []
+        self.sites: dict[tuple, str] = {}
 
     debug, info, warning = _log_method("debug"), _log_method("info"), _log_method("warning")
     error, fatal = _log_method("error"), _log_method("fatal")
-    warn = _log_method("warn")  # deprecated alias (rcutils_logger.py:335)
+    warn = _log_method("warning")  # deprecated alias (rcutils_logger.py:335)
 
 
 class FakePublisher:
@@ -916,11 +926,14 @@ def test_wait_for_acks(world):
 
 
 def test_log_levels(world):
+    # every severity after every other, twice: rclpy refuses a call site that changes severity
+    # (the simulator's warn at start-up followed by its info at Ctrl-C had killed it)
     rt = make_runtime(world)
-    for level in ("debug", "info", "warn", "error"):
+    order = ("debug", "info", "warn", "error", "fatal", "warning", "info", "debug", "error")
+    for level in order:
         rt.log(level, f"m-{level}")
-    assert rt.node.logger.records == [("debug", "m-debug"), ("info", "m-info"),
-                                      ("warning", "m-warn"), ("error", "m-error")]
+    assert rt.node.logger.records == [
+        ({"warn": "warning"}.get(lvl, lvl), f"m-{lvl}") for lvl in order]
     with pytest.raises(ValueError):
         rt.log("loud", "x")
 

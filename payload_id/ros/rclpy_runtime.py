@@ -359,14 +359,28 @@ class RclpyRuntime:
         self._executor.wake()
 
     def log(self, level: str, message: str) -> None:
-        """Log through ``node.get_logger()``; level 'debug' | 'info' | 'warn' | 'error'."""
-        methods = {"debug": "debug", "info": "info", "warn": "warning", "warning": "warning",
-                   "error": "error", "fatal": "fatal"}
-        try:
-            method = methods[level]
-        except KeyError:
-            raise ValueError(f"unknown log level {level!r}") from None
-        getattr(self._logger, method)(message)
+        """Log through ``node.get_logger()``; level 'debug' | 'info' | 'warn' | 'error' |
+        'fatal'.
+
+        One call site per severity: rclpy keys a logging call by its caller's frame (function,
+        file, line, bytecode offset) and raises ``ValueError('Logger severity cannot be changed
+        between calls.')`` when one site logs at two severities (rclpy/impl/rcutils_logger.py,
+        ``CallerId`` and ``RcutilsLogger.log`` on Humble), so a single
+        ``getattr(logger, method)(message)`` would fail on the second message of another
+        severity."""
+        lg = self._logger
+        if level == "debug":
+            lg.debug(message)
+        elif level == "info":
+            lg.info(message)
+        elif level in ("warn", "warning"):
+            lg.warning(message)
+        elif level == "error":
+            lg.error(message)
+        elif level == "fatal":
+            lg.fatal(message)
+        else:
+            raise ValueError(f"unknown log level {level!r}")
 
     # -- lifetime ---------------------------------------------------------------------------
 
