@@ -25,7 +25,7 @@ setup(
     install_requires=["setuptools", "numpy>=1.21", "scipy>=1.8", "PyYAML>=5.4"],
     extras_require={
         # threadpoolctl: one BLAS thread in node processes and replays (same bits everywhere)
-        "dds": ["cyclonedds>=0.10.5", "threadpoolctl>=3"],
+        "dds": ["cyclonedds>=11", "threadpoolctl>=3"],
         "bag": ["rosbags>=0.11", "mcap>=1.6", "zstandard", "threadpoolctl>=3"],
         "plot": ["matplotlib>=3.5"],
         "test": ["pytest>=7", "threadpoolctl>=3"],

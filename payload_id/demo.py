@@ -24,8 +24,9 @@ forwards one SIGINT) and watch this process (``PAYLOAD_ID_PARENT_PID``): if it i
 they stop too. Exit status: 0 when both nodes ran and exited cleanly and at least one window
 was identified, 1 otherwise (with the nodes' logs), 2 on bad options.
 
-A ROS 2 machine can watch: ``ROS_DOMAIN_ID=<printed id> CYCLONEDDS_URI=<the loopback config>
-ros2 topic echo /payload/estimate`` on the same host with rmw_cyclonedds.
+A ROS 2 machine can watch on the same host: ``RMW_IMPLEMENTATION=rmw_cyclonedds_cpp
+ROS_DOMAIN_ID=<printed id> CYCLONEDDS_URI=<the loopback config> ros2 topic echo
+/payload/estimate`` (the config parses in CycloneDDS 0.10, which Humble's rmw_cyclonedds links).
 """
 from __future__ import annotations
 

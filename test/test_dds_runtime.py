@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import select
 import signal
 import subprocess
@@ -441,6 +442,32 @@ def test_wire_names_qos_and_user_data_seen_by_discovery(dds_env, procs):
     assert "enclave=/;" in res["participant_user_data"]
     node.p.send_signal(signal.SIGTERM)
     assert node.result(30)[0] == 0
+
+
+def test_loopback_config_in_effect_keeps_discovery_and_data_on_127_0_0_1(dds_env, tmp_path):
+    # what CycloneDDS itself makes of the shipped config (its own trace), in a real process:
+    # the loopback interface alone, multicast off, every discovery peer on 127.0.0.1
+    trace = tmp_path / "cdds.log"
+    env = {k: v for k, v in dds_env.items() if k != "PAYLOAD_ID_DDS_LOOPBACK"}
+    env["CYCLONEDDS_URI"] = (
+        f"{LOOPBACK_CONFIG.as_uri()},<CycloneDDS><Domain><Tracing><Verbosity>config</Verbosity>"
+        f"<Category>config,discovery</Category><OutputFile>{trace}</OutputFile></Tracing>"
+        f"</Domain></CycloneDDS>")
+    code = ("from payload_id.ros.dds.runtime import DdsRuntime\n"
+            "rt = DdsRuntime('probe', '/t')\n"
+            "rt.create_publisher('joint_states', 'sensor_msgs/msg/JointState')\n"
+            "rt.close()\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    log = trace.read_text()
+    selected = re.findall(r"selected interfaces: (.*)", log)  # "lo (index 1 priority 2 ...)"
+    assert selected and all(re.findall(r"(\S+) \(index", s) == ["lo"] for s in selected), \
+        selected
+    assert "disabling multicast on interface lo" in log
+    peers = re.findall(r"add_peer_address: add udp/([0-9.]+):", log)
+    assert peers and set(peers) == {"127.0.0.1"}, peers
+    assert re.search(r"ownip: udp/127\.0\.0\.1\b", log)
 
 
 def test_ros_discovery_info_lists_the_node_and_its_endpoints(dds_env, procs):

@@ -533,7 +533,34 @@ def test_shipped_dds_config_is_loopback_only():
     assert root.find(".//c:General/c:AllowMulticast", ns).text == "false"
     peers = root.findall(".//c:Discovery/c:Peers/c:Peer", ns)
     assert [p.get("Address") for p in peers] == ["127.0.0.1"]
-    assert root.find(".//c:Discovery/c:Peers", ns).get("AddLocalhost") == "false"
+
+
+#: the attributes CycloneDDS 0.10 (what ROS 2 Humble's rmw_cyclonedds_cpp links) accepts on the
+#: elements of the shipped config (eclipse-cyclonedds/cyclonedds releases/0.10.x,
+#: src/core/ddsi/include/dds/ddsi/ddsi_cfgelems.h); every other element there takes none
+#: (Peers among them), and 0.10 rejects the whole configuration for an unknown attribute
+CYCLONEDDS_010_ATTRIBUTES = {
+    "Domain": {"Id"},
+    "NetworkInterface": {"autodetermine", "name", "address", "priority", "prefer_multicast",
+                         "presence_required", "multicast"},
+    "Peer": {"Address"},
+    "HeartbeatInterval": {"min", "minsched", "max"},
+}
+
+
+def test_shipped_dds_config_parses_in_cyclonedds_0_10():
+    # ROS 2 processes given it as CYCLONEDDS_URI (--loopback on rclpy, the demo's advice for
+    # `ros2 topic echo`) parse it with CycloneDDS 0.10: NetworkInterface/@allow_multicast and
+    # Peers/@AddLocalhost (11 only) had made it invalid there, and the node failed to start
+    from payload_id.ros.dds.runtime import LOOPBACK_CONFIG
+
+    bad = []
+    for el in ET.parse(LOOPBACK_CONFIG).getroot().iter():
+        tag = el.tag.split("}")[-1]
+        extra = set(el.attrib) - CYCLONEDDS_010_ATTRIBUTES.get(tag, set())
+        if extra:
+            bad.append((tag, sorted(extra)))
+    assert bad == []
 
 
 # --- configuration -----------------------------------------------------------------------------

@@ -1237,3 +1237,22 @@ def test_launch_default_bag_dir_is_timestamped(launch_description):
     (rec,) = [a for a in ld.entities if isinstance(a, ExecuteProcess)]
     out = perform(rec.kwargs["cmd"][6], _launch_ctx(ld))
     assert re.fullmatch(r"payload_id_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}", out)
+
+
+def test_loopback_on_rclpy_confines_whichever_rmw_runs():
+    from payload_id.ros.dds import LOOPBACK_CONFIG
+    from payload_id.ros.executables import confine_rclpy_to_loopback
+
+    # Humble's default RMW (Fast DDS) ignores CYCLONEDDS_URI: ROS_LOCALHOST_ONLY is what it reads
+    env: dict[str, str] = {}
+    confine_rclpy_to_loopback(env)
+    assert env == {"ROS_LOCALHOST_ONLY": "1"}
+    # rmw_cyclonedds: the built-in runtime's own config, and not ROS_LOCALHOST_ONLY beside it
+    env = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "CYCLONEDDS_URI": "file:///mine.xml"}
+    confine_rclpy_to_loopback(env)
+    assert env == {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp",
+                   "CYCLONEDDS_URI": LOOPBACK_CONFIG.as_uri()}
+    # already confined by the user: left as it is
+    env = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "ROS_LOCALHOST_ONLY": "1"}
+    confine_rclpy_to_loopback(env)
+    assert env == {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "ROS_LOCALHOST_ONLY": "1"}

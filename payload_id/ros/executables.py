@@ -8,9 +8,9 @@
 
 Runtime: rclpy (:mod:`payload_id.ros.rclpy_runtime`) when it is importable and ``--dds`` is
 not given, else the built-in DDS runtime (:class:`payload_id.ros.dds.runtime.DdsRuntime`).
-``--loopback`` confines DDS to the loopback interface with the shipped CycloneDDS
-configuration (also ``PAYLOAD_ID_DDS_LOOPBACK=1``; with rclpy it applies when the RMW is
-rmw_cyclonedds).
+``--loopback`` confines DDS to the loopback interface: on the built-in runtime with the shipped
+CycloneDDS configuration (also ``PAYLOAD_ID_DDS_LOOPBACK=1``); on rclpy see
+:func:`confine_rclpy_to_loopback`.
 
 The node is built from the runtime's parameters before it is hosted. An invalid parameter or
 command line prints ``error: parameter 'NAME': ...`` (or ``error: ...``) to stderr and exits with
@@ -85,15 +85,38 @@ def _use_rclpy(force_dds: bool) -> bool:
     return rclpy_available()
 
 
+def confine_rclpy_to_loopback(env: dict[str, str] | None = None) -> str:
+    """``--loopback`` on rclpy: set what confines the RMW to 127.0.0.1 before rclpy starts;
+    returns what was done.
+
+    - ``ROS_LOCALHOST_ONLY=1`` already set: nothing (every RMW honours it);
+    - ``RMW_IMPLEMENTATION=rmw_cyclonedds_cpp``: ``CYCLONEDDS_URI`` = the shipped loopback
+      configuration, the one the built-in runtime uses, so the two discover each other by
+      unicast on 127.0.0.1 (Humble's rmw_cyclonedds reads CYCLONEDDS_URI, rmw_node.cpp);
+    - any other RMW (Humble's default is Fast DDS, which ignores CYCLONEDDS_URI):
+      ``ROS_LOCALHOST_ONLY=1``.
+
+    Not both at once for rmw_cyclonedds: with ROS_LOCALHOST_ONLY it prepends its own
+    NetworkInterface 127.0.0.1 fragment to CYCLONEDDS_URI's configuration."""
+    env = os.environ if env is None else env  # type: ignore[assignment]
+    if env.get("ROS_LOCALHOST_ONLY", "").strip() == "1":
+        return "ROS_LOCALHOST_ONLY=1 (already set)"
+    if env.get("RMW_IMPLEMENTATION", "").strip() == "rmw_cyclonedds_cpp":
+        from payload_id.ros.dds import LOOPBACK_CONFIG
+
+        env["CYCLONEDDS_URI"] = LOOPBACK_CONFIG.as_uri()
+        return f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']}"
+    env["ROS_LOCALHOST_ONLY"] = "1"
+    return "ROS_LOCALHOST_ONLY=1"
+
+
 def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
                   ) -> tuple[Any, Any]:
     """(runtime, node): the node is built from the runtime's parameters, before any DDS
     entity of the built-in runtime exists."""
     if _use_rclpy(opts.dds):
         if opts.loopback:
-            from payload_id.ros.dds import LOOPBACK_CONFIG
-
-            os.environ["CYCLONEDDS_URI"] = LOOPBACK_CONFIG.as_uri()
+            confine_rclpy_to_loopback()
         from payload_id.ros.rclpy_runtime import RclpyRuntime
 
         runtime = RclpyRuntime(node_cls.NAME, node_cls.PARAMETERS,
