@@ -951,10 +951,12 @@ def test_discovery_info_mode():
     assert discovery_info_mode(None, {}) is None
     assert discovery_info_mode(None, {"PAYLOAD_ID_DDS_DISCOVERY_INFO": "Jazzy"}) == "iron"
     assert discovery_info_mode(None, {"PAYLOAD_ID_DDS_DISCOVERY_INFO": "humble"}) == "humble"
-    assert discovery_info_mode(True, {}) == "iron" and discovery_info_mode(False, {}) is None
+    assert discovery_info_mode(False, {}) is None
     assert discovery_info_mode("0", {"PAYLOAD_ID_DDS_DISCOVERY_INFO": "iron"}) is None
-    with pytest.raises(ValueError, match="use 'iron'"):
-        discovery_info_mode("foxy", {})
+    # on means a generation: the layouts differ on the wire (Humble 24-byte Gid, Iron 16)
+    for vague in (True, "1", "true", "on", "foxy"):
+        with pytest.raises(ValueError, match="'humble' .* or 'iron'"):
+            discovery_info_mode(vague, {})
 
 
 def test_cyclonedds_uri_selection():

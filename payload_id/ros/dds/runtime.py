@@ -207,30 +207,30 @@ def configure_cyclonedds_uri(loopback: bool | None = None,
     return env.get("CYCLONEDDS_URI") or None
 
 
-_IRON_NAMES = ("1", "true", "yes", "on", "iron", "jazzy", "kilted", "rolling")
+_IRON_NAMES = ("iron", "jazzy", "kilted", "rolling")
 _OFF_NAMES = ("", "0", "false", "no", "off")
 
 
 def discovery_info_mode(value: bool | str | None = None,
                         env: Mapping[str, str] | None = None) -> str | None:
     """``"iron"``, ``"humble"`` or ``None`` (off) from an argument or, if ``None``, from
-    ``PAYLOAD_ID_DDS_DISCOVERY_INFO``."""
+    ``PAYLOAD_ID_DDS_DISCOVERY_INFO``. Turning it on names the ROS 2 generation: the two
+    layouts differ on the wire (Humble's Gid is 24 bytes, Iron's 16), so a bare "1"/"true"
+    (or ``True``) is refused rather than guessed."""
     env = os.environ if env is None else env
     if value is None:
         value = env.get(ENV_DISCOVERY_INFO, "")
-    if value is True:
-        return "iron"
     if value is False:
         return None
-    text = str(value).strip().lower()
-    if text in _OFF_NAMES:
+    text = "" if value is True else str(value).strip().lower()
+    if value is not True and text in _OFF_NAMES:
         return None
     if text in _IRON_NAMES:
         return "iron"
     if text == "humble":
         return "humble"
-    raise ValueError(f"discovery info {value!r}: use 'iron' (Iron, Jazzy and newer), "
-                     f"'humble', or 0 to disable")
+    raise ValueError(f"discovery info {value!r}: name the ROS 2 generation, 'humble' (24-byte "
+                     f"Gid) or 'iron' (Iron, Jazzy and newer: 16-byte Gid), or 0 to disable")
 
 
 # ---------------------------------------------------------------------------------------------
