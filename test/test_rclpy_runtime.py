@@ -352,6 +352,11 @@ class FakeNode:
         self.logger = Logger()
         self.destroyed = False
         self.executor = None
+        # node.py:224 -> time_source.py:83: rclpy declares use_sim_time = False (statically
+        # BOOL) while it creates the node, so an override of another type raises here
+        sim_time = self._parameter_overrides.get("use_sim_time")
+        if sim_time is not None and sim_time.type_ is not Type.BOOL:
+            raise InvalidParameterTypeException(sim_time, "BOOL")
         self.world.nodes.append(self)
 
     @property
@@ -593,8 +598,9 @@ def world(monkeypatch) -> World:
     mods["rclpy.executors"].SingleThreadedExecutor = FakeExecutor
     mods["rclpy.executors"].ExternalShutdownException = ExternalShutdownException
     mods["rclpy.parameter"].Parameter = Parameter
-    for exc in (InvalidParameterTypeException, InvalidParameterValueException,
-                ParameterUninitializedException, ParameterAlreadyDeclaredException):
+    for exc in (ParameterException, InvalidParameterTypeException,
+                InvalidParameterValueException, ParameterUninitializedException,
+                ParameterAlreadyDeclaredException):
         setattr(mods["rclpy.exceptions"], exc.__name__, exc)
     for cls in (QoSProfile, HistoryPolicy, ReliabilityPolicy, DurabilityPolicy):
         setattr(mods["rclpy.qos"], cls.__name__, cls)
@@ -914,15 +920,60 @@ def test_wait_for_acks(world):
     pub = rt.create_publisher(TOPIC_JOINT_STATES, TOPIC_TYPES[TOPIC_JOINT_STATES])
     fake = rt.node.publishers[0]
     world.ack_result = False
-    assert pub.wait_for_acks(2.5) is False
+    assert pub.wait_for_acks(2.5) is False  # in 0.1 s slices (a signal runs between two)
+    assert [d.nanoseconds for d in fake.ack_timeouts] == [100_000_000] * 25
+    fake.ack_timeouts.clear()
     world.ack_result = True
-    assert pub.wait_for_acks(0.25) is True
-    assert [d.nanoseconds for d in fake.ack_timeouts] == [2_500_000_000, 250_000_000]
+    assert pub.wait_for_acks(0.25) is True  # acknowledged in the first of 3 slices
+    assert [d.nanoseconds for d in fake.ack_timeouts] == [83_333_333]
+    fake.ack_timeouts.clear()
     world.ack_result = RuntimeError("rmw: not supported")  # RCLError is a RuntimeError
     assert pub.wait_for_acks(1.0) is False
     assert pub.wait_for_acks(1.0) is False
     warnings = [t for lvl, t in rt.node.logger.records if lvl == "warning"]
     assert len(warnings) == 1 and "wait_for_all_acked" in warnings[0]
+
+
+def test_wait_for_acks_gives_up_once_the_spin_is_stopped(world):
+    # the simulator waits up to 5 s per topic inside a timer callback when nobody reports
+    # progress; SIGINT there (our handler calls shutdown) must not wait for the rest
+    rt = make_runtime(world)
+    pub = rt.create_publisher(TOPIC_JOINT_STATES, TOPIC_TYPES[TOPIC_JOINT_STATES])
+    fake = rt.node.publishers[0]
+    world.ack_result = False
+    got = []
+
+    def tick():
+        rt.shutdown()  # what the SIGINT handler does
+        got.append(pub.wait_for_acks(5.0))
+
+    rt.create_timer(0.01, tick)
+    rt.spin()
+    assert got == [False] and len(fake.ack_timeouts) == 1
+    # after the spin (close() waiting for the final results' acks) the whole time is waited
+    fake.ack_timeouts.clear()
+    assert pub.wait_for_acks(0.3) is False and len(fake.ack_timeouts) == 3
+
+
+def test_node_parameters_are_read_only(world):
+    # read once at start: `ros2 param set` must be refused, not answered "successful" for a
+    # value the node never applies
+    from payload_id.nodes.identifier import IdentifierNode
+    from payload_id.nodes.simulator import SimulatorNode
+
+    for cls in (SimulatorNode, IdentifierNode):
+        rt = make_runtime(world, specs=cls.PARAMETERS, name=cls.NAME)
+        assert [c[0] for c in rt.node.declare_calls] == [p.name for p in cls.PARAMETERS]
+        assert all(c[2].read_only for c in rt.node.declare_calls), cls.NAME
+        rt.close()
+
+
+def test_use_sim_time_of_another_type_is_a_parameter_error(world):
+    # rclpy declares use_sim_time itself inside Node(): -p use_sim_time:=1 (an INTEGER) raised
+    # InvalidParameterTypeException past the executables' parameter-error handling
+    with pytest.raises(ParameterError, match="parameter 'use_sim_time'.*true or false"):
+        make_runtime(world, {"use_sim_time": 1})
+    make_runtime(world, {"use_sim_time": True}).close()
 
 
 def test_log_levels(world):
@@ -943,7 +994,8 @@ def test_close_waits_for_acks_destroys_node_and_shuts_down(world):
     rt.create_publisher(TOPIC_ESTIMATE, TOPIC_TYPES[TOPIC_ESTIMATE])
     with rt:
         pass
-    assert [d.nanoseconds for d in rt.node.publishers[0].ack_timeouts] == [1_000_000_000]
+    # up to 1 s in 0.1 s slices: acknowledged in the first
+    assert [d.nanoseconds for d in rt.node.publishers[0].ack_timeouts] == [100_000_000]
     assert rt.node.destroyed and not rt.node.context.ok()
     assert world.executors[0]._is_shutdown
     rt.close()  # idempotent
@@ -992,7 +1044,8 @@ def test_host_simulator_flow_controlled_by_acks(world):
     assert timer.timer_period_sec == pytest.approx(1e-4)
     for pub in rt.node.publishers:
         assert len(pub.sent) == 10
-        assert [d.nanoseconds for d in pub.ack_timeouts] == [5_000_000_000] * 3  # 3 bursts
+        # 3 bursts, each waiting up to 5 s in 0.1 s slices: acknowledged in the first
+        assert [d.nanoseconds for d in pub.ack_timeouts] == [100_000_000] * 3
 
 
 class IdNode:

@@ -37,7 +37,10 @@ class ParameterSpec:
     maximum: float | None = None
     choices: tuple[str, ...] | None = None
     list_type: type | None = None
-    read_only: bool = False
+    #: the nodes read every value once, at start: a read-only parameter makes ``ros2 param
+    #: set`` refuse a later change ("Trying to set a read-only parameter") instead of answering
+    #: success for a value no node applies (overrides at start still apply, rclpy node.py:822)
+    read_only: bool = True
 
     @property
     def element_type(self) -> type | None:

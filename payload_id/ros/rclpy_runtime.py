@@ -31,6 +31,7 @@ import threading
 from typing import Any, Callable, Sequence
 
 from payload_id.nodes.params import ParameterError, ParameterSpec
+from payload_id.ros.acks import wait_in_slices
 from payload_id.nodes.samples import CONTROL_TOPIC_QOS, TOPIC_QOS
 
 __all__ = [
@@ -167,7 +168,10 @@ class RclpyPublisher:
         return int(self.publisher.get_subscription_count())
 
     def wait_for_acks(self, timeout_s: float) -> bool:
-        """``Publisher.wait_for_all_acked`` (Humble ``rclpy/publisher.py:105``).
+        """``Publisher.wait_for_all_acked`` (Humble ``rclpy/publisher.py:105``), in slices of
+        :data:`~payload_id.ros.acks.ACK_WAIT_SLICE_S` while the node spins (the binding waits
+        with the GIL held, ``publisher.cpp``, and Python's signal handlers wait for it), giving
+        up once SIGINT/SIGTERM or :meth:`RclpyRuntime.shutdown` stopped the spin.
 
         Returns False (and warns once) if the RMW does not implement it.
         """
@@ -175,8 +179,11 @@ class RclpyPublisher:
 
         if self._acks_unsupported:
             return False
+        rt = self._runtime
         try:
-            return bool(self.publisher.wait_for_all_acked(Duration(seconds=float(timeout_s))))
+            return wait_in_slices(
+                lambda s: bool(self.publisher.wait_for_all_acked(Duration(seconds=s))),
+                float(timeout_s), lambda: rt._spinning and rt._stop)
         except RuntimeError as exc:  # rclpy's RCLError derives from RuntimeError
             self._acks_unsupported = True
             self._runtime.log("warn", f"wait_for_all_acked failed on {self.msgtype}: {exc}; "
@@ -201,6 +208,7 @@ class RclpyRuntime:
         import rclpy
         from rclpy.clock import Clock, ClockType
         from rclpy.context import Context
+        from rclpy.exceptions import ParameterException
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.signals import SignalHandlerOptions
@@ -212,9 +220,15 @@ class RclpyRuntime:
         self._publishers: list[RclpyPublisher] = []
         self._subscriptions: dict[str, Any] = {}
         self._stop = False
+        self._spinning = False
         self._closed = False
         try:
-            self.node = Node(node_name, context=self._context)
+            try:
+                self.node = Node(node_name, context=self._context)
+            except ParameterException as exc:
+                # the one parameter rclpy declares inside Node() (node.py:224 -> TimeSource,
+                # time_source.py:83, statically BOOL): -p use_sim_time:=1 lands here
+                raise ParameterError("use_sim_time", f"{exc} (use true or false)") from None
             self.node_name: str = self.node.get_name()
             self._logger = self.node.get_logger()
             self._family = _message_family(self._convert)
@@ -343,6 +357,7 @@ class RclpyRuntime:
         from rclpy.executors import ExternalShutdownException
 
         restore = self._install_signal_handlers()
+        self._spinning = True
         try:
             while not self._stop and self._context.ok():
                 self._executor.spin_once(timeout_sec=SPIN_POLL_S)
@@ -351,6 +366,7 @@ class RclpyRuntime:
         except ExternalShutdownException:  # somebody shut the context down
             pass
         finally:
+            self._spinning = False
             restore()
 
     def shutdown(self) -> None:

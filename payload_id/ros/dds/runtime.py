@@ -62,6 +62,7 @@ from cyclonedds.util import duration
 
 from payload_id.nodes.samples import CONTROL_TOPIC_QOS, TOPIC_QOS
 from payload_id.ros import convert
+from payload_id.ros.acks import wait_in_slices
 from payload_id.ros.args import RosArgsError, node_options, normalize_namespace
 from payload_id.ros.dds import LOOPBACK_CONFIG
 from payload_id.ros.dds.cdr import codec_for
@@ -342,10 +343,13 @@ class DdsPublisher:
         self.published += 1
 
     def wait_for_acks(self, timeout_s: float) -> bool:
-        """Block until every matched reliable reader acknowledged all samples; True if so."""
-        if not math.isfinite(timeout_s) or timeout_s < 0:
-            raise ValueError(f"timeout_s must be a finite number >= 0, got {timeout_s!r}")
-        return bool(self._live_writer().wait_for_acks(duration(seconds=timeout_s)))
+        """Block until every matched reliable reader acknowledged all samples; True if so.
+        While the runtime spins, in slices (:func:`payload_id.ros.acks.wait_in_slices`), giving
+        up once SIGINT/SIGTERM or :meth:`DdsRuntime.shutdown` stopped the spin."""
+        writer = self._live_writer()
+        rt = self._runtime
+        return wait_in_slices(lambda s: bool(writer.wait_for_acks(duration(seconds=s))),
+                              timeout_s, lambda: rt._spinning and rt._shutdown.is_set())
 
     def matched_subscriptions(self) -> int:
         """Number of matched readers right now."""
