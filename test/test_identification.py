@@ -606,3 +606,19 @@ def test_a_slow_start_settles_within_the_passes() -> None:
                    IdentifierConfig(PAPER_PLANT, sensors, method="modal"))
     assert est.status == OK, est.reasons
     assert abs(est.mass / 100 - 1) < 1e-6 and abs(est.inertia / 200 - 1) < 1e-6
+
+
+def test_model_derived_quantities_are_built_once_with_one_blas_thread():
+    # every later window reuses them: with numpy 1.21 / OpenBLAS 0.3.17 (Humble's) a start grid
+    # built by two BLAS threads moved later single-threaded estimates by up to 5e-7, so an
+    # in-process replay differed from the live identifier (which runs one thread)
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from payload_id.identification.refine import OutputErrorModel
+
+    model = OutputErrorModel(PAPER_PLANT, full_state_sensors(2), 1e-3)
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        seen = model.derive("probe", lambda: [i["num_threads"] for i in
+                                              threadpoolctl.threadpool_info()
+                                              if i["user_api"] == "blas"])
+        assert seen and set(seen) == {1}
+        assert model.derive("probe", lambda: 1 / 0) is seen  # built once

@@ -759,10 +759,8 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     u = np.asarray(u, float)
     y = np.asarray(y, float)
     key = ("frequency_bands", float(rigid_frequency))
-    bands = model.derived.get(key)
-    if bands is None:
-        bands = model.derived[key] = [_omega_band(model, j, rigid_frequency)
-                                      for j in range(1, model.n_dof)]
+    bands = model.derive(key, lambda: [_omega_band(model, j, rigid_frequency)
+                                        for j in range(1, model.n_dof)])
     lam = subspace_eigenvalues(u, y, model.dt, 2 * model.n_dof, rows)
     started = assign_modes(lam, bands, rigid_frequency, math.pi / model.dt, model.zeta)
     if not started:

@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import scipy.linalg
@@ -118,12 +119,26 @@ class OutputErrorModel:
         self._cache_key: tuple | None = None
         self._cache_val = None
         #: quantities that depend on the model only, computed once by their users (the modal
-        #: stage's start grid, its periodogram tapers per window length)
+        #: stage's start grid, its periodogram tapers per window length): see :meth:`derive`
         self.derived: dict = {}
 
     @property
     def n_states(self) -> int:
         return 2 * self.n_dof
+
+    def derive(self, key: Any, build: Callable[[], Any]) -> Any:
+        """``derived[key]``, built on first use by ``build()`` with one BLAS thread: every later
+        window reuses it, so it must have the same bits whatever BLAS threading the process ran
+        when it was built (with numpy 1.21 / OpenBLAS 0.3.17, Humble's, a start grid built by two
+        threads moved a later single-threaded estimate by 1e-9 .. 5e-7 relative, and an
+        in-process replay then differed from the live identifier)."""
+        val = self.derived.get(key)
+        if val is None:
+            from payload_id.threads import single_blas_thread
+
+            with single_blas_thread():
+                val = self.derived[key] = build()
+        return val
 
     def mass_matrix(self, theta) -> np.ndarray:
         return self.m_link + theta[0] * self.a_m + theta[1] * self.a_j

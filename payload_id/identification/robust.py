@@ -965,10 +965,11 @@ def _start_on_frequency_curve(model: OutputErrorModel, mode: int, w_hat: float, 
     ratios = 10.0 ** np.linspace(-4.0, 4.0, 25)
     scales = 10.0 ** np.linspace(-5.0, 6.0, 45)
     # the grid's frequencies depend on the model only: computed once per model
-    grid = model.derived.get("start_grid")
-    if grid is None:
+    def build_grid():
         th = np.array([[m_ref * s, j_ref * r * s] for r in ratios for s in scales])
-        grid = model.derived["start_grid"] = (th, _frequencies_batch(model, th))
+        return th, _frequencies_batch(model, th)
+
+    grid = model.derive("start_grid", build_grid)
     wg = grid[1][:, mode].reshape(len(ratios), len(scales))
     cands = []
     for i, r in enumerate(ratios):
