@@ -307,7 +307,9 @@ def test_case_crlb_is_the_direct_bound_at_that_level(sensor_set):
         got = _crlb(sensor_set, level)
         for kind in ("nuisance", "known"):
             direct = case_scenario(sensor_set, level).bound(kind)
-            assert got[kind] == pytest.approx(list(direct.sd), rel=1e-12), (kind, level)
+            # equal up to rounding: the nuisance Schur complement amplifies it (1.4e-8 with
+            # numpy 1.21 / scipy 1.8, Humble's; a scaling error would be of the order of 1)
+            assert got[kind] == pytest.approx(list(direct.sd), rel=1e-6), (kind, level)
     assert _crlb(sensor_set, 0.0) == {"nuisance": None, "known": None}
 
 

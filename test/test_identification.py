@@ -358,6 +358,8 @@ def test_realize_is_the_chain_identify_runs():
     lam = np.sort_complex(np.log(np.linalg.eigvals(r.era.a)) / 1e-3)
     ident = identify(w, cfg)
     got = np.sort_complex(np.array([m.eigenvalue for m in ident.modes]))
+    # the rigid pair is near zero, real or (numpy 1.21) with a tiny imaginary part: leave it out
+    got = got[np.abs(got) > 2.0]
     flex = lam[np.abs(lam) > 2.0]
     assert np.abs(flex[flex.imag > 0] - got[got.imag > 0]).max() < 1e-9 * np.abs(flex).max()
     short = Window(w.t[:6], w.tau[:6], w.y[:, :6], w.channels)
