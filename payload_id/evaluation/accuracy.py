@@ -324,12 +324,19 @@ def _fmt(x: float | None, spec: str = ".3g") -> str:
 def accuracy_report(seeds: int = 50, noise: float = 0.05, plan: dict | None = None,
                     first_seed: int = 0, progress: Callable[[str], None] | None = None
                     ) -> AccuracyReport:
-    """Run the Monte Carlo study and build the report (``print(report)`` for the tables)."""
+    """Run the Monte Carlo study and build the report (``print(report)`` for the tables).
+
+    Scenario ``name`` runs seeds ``first_seed + 1000 i`` .. ``+ seeds - 1``, ``i`` its index in
+    :data:`DEFAULT_PLAN` (scenarios outside it follow), whatever else ``plan`` holds."""
     plan = dict(DEFAULT_PLAN if plan is None else plan)
     scen = scenarios(noise)
     stats: dict[str, dict[str, dict[str, float]]] = {}
     bounds: dict[str, dict[str, CrlbResult | None]] = {}
+    order = list(DEFAULT_PLAN)
     for k, (name, methods) in enumerate(plan.items()):
+        # a scenario's seeds follow from its place in the default plan, not in this plan, so a
+        # one-scenario run (--scenario NAME) reproduces that scenario's row of the full report
+        k = order.index(name) if name in DEFAULT_PLAN else len(order) + k
         sc = scen[name]
         if progress:
             progress(f"{name}: {seeds} seeds x {', '.join(methods)}")
