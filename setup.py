@@ -37,7 +37,6 @@ setup(
     description="On-line payload mass and inertia identification for a flexible manipulator "
     "(OKID/ERA complex eigenvalues + payload least squares), as ROS 2 nodes and a Python library.",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "simulator = payload_id.ros.executables:simulator_main",

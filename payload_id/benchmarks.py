@@ -1025,9 +1025,9 @@ def _srim_verdict(conditions: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _params_file() -> Path:
-    from payload_id.config import find_msg_config
+    from payload_id.config import DEFAULT_MSG_CONFIG, find_msg_config
 
-    return find_msg_config("paper_full_states.yaml")
+    return find_msg_config(DEFAULT_MSG_CONFIG)
 
 
 def _node_params(node: str, **overrides: Any) -> dict[str, Any]:

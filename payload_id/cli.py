@@ -249,6 +249,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from payload_id.config import DEFAULT_MSG_CONFIG
+
     p = argparse.ArgumentParser(prog="payload-id", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -259,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("identify", help="identify the payload from a .npz/.csv record")
     i.add_argument("data")
-    i.add_argument("--params-file", default="paper_full_states.yaml")
+    i.add_argument("--params-file", default=DEFAULT_MSG_CONFIG)
     i.add_argument("--method", default=None)
     i.add_argument("--json", default=None, help="write the estimate as JSON")
     i.add_argument("--absolute-theta", action="store_true",
@@ -268,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="simulate the paper scenario into a .npz/.csv record")
     s.add_argument("out")
-    s.add_argument("--params-file", default="paper_full_states.yaml")
+    s.add_argument("--params-file", default=DEFAULT_MSG_CONFIG)
     s.add_argument("--duration", type=float, default=1.8)
     s.add_argument("--dt", type=float, default=1e-3)
     s.add_argument("--noise", type=float, default=0.0)
@@ -314,10 +316,33 @@ def _register_modules(sub) -> None:
         mod.register(sub)
 
 
+#: third-party packages of the optional extras (setup.py extras_require) -> the extra
+OPTIONAL_PACKAGES = {"mcap": "bag", "rosbags": "bag", "zstandard": "bag", "cyclonedds": "dds",
+                     "threadpoolctl": "dds", "matplotlib": "plot", "mdof": "bench",
+                     "nfoursid": "bench"}
+
+
+def missing_extra(exc: ModuleNotFoundError) -> str | None:
+    """``pip install 'payload_id[EXTRA]'`` advice when ``exc`` is a missing optional package."""
+    root = (exc.name or "").split(".")[0]
+    extra = OPTIONAL_PACKAGES.get(root)
+    if extra is None:
+        return None
+    return (f"this command needs {root}, part of the '{extra}' extra: pip install "
+            f"'payload_id[{extra}]' (or, from a clone, pip install '.[{extra}]')")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except ModuleNotFoundError as exc:
+        advice = missing_extra(exc)
+        if advice is None:
+            raise
+        print(f"error: {advice}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -41,6 +41,8 @@ import yaml
 MSG_CONFIGS_DIR = Path(__file__).resolve().parent.parent / "msg_configs"
 #: rcl's key of a node's parameters in a params file
 PARAMS_KEY = "ros__parameters"
+#: the params file every command and node uses when none is given (the paper's full-state set)
+DEFAULT_MSG_CONFIG = "paper_full_states.yaml"
 
 
 class ConfigError(ValueError):

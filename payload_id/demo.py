@@ -67,6 +67,8 @@ def default_method() -> str:
 
 def register(subparsers: Any) -> None:
     """Add the ``demo`` subcommand."""
+    from payload_id.config import DEFAULT_MSG_CONFIG
+
     p = subparsers.add_parser(
         "demo", help="the paper scenario over two DDS processes (simulator -> identifier), "
                      "estimates printed beside the truth",
@@ -98,7 +100,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--nonlinear", action="store_true",
                    help="simulate the nonlinear plant (Eq. 9): the linearized identifier then "
                         "flags the model mismatch")
-    p.add_argument("--params-file", default="paper_full_states.yaml",
+    p.add_argument("--params-file", default=DEFAULT_MSG_CONFIG,
                    help="msg_configs file or path (paper_full_states.yaml; "
                         "paper_strain_gauges.yaml: encoder + gyro + 3 strain gauges)")
     p.add_argument("--domain-id", type=int, default=None,

@@ -1,7 +1,9 @@
 """`payload-id simulate | identify | sensitivity` as a user runs them."""
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -71,3 +73,32 @@ def test_bad_inputs_and_outputs_are_errors_before_any_work(tmp_path):
         assert r.returncode == 2 and "error: " in r.stderr and text in r.stderr, (args, r.stderr)
         assert "Traceback" not in r.stderr
     assert not (tmp_path / "r.npz").exists()
+
+
+def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
+    # `pip install .` alone (no extras): --help and the core commands work; a command that needs
+    # an extra says which, exit 2 (every command had crashed on the bag package's mcap import)
+    code = ("import sys\n"
+            "for m in ('mcap', 'rosbags', 'zstandard', 'cyclonedds'):\n"
+            "    sys.modules[m] = None  # as if not installed\n"
+            "from payload_id.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))\n")
+
+    root = str(Path(__file__).resolve().parent.parent)
+    env = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                              text=True, timeout=120, cwd=tmp_path, env=env)
+
+    r = run("--help")
+    assert r.returncode == 0 and "replay" in r.stdout and "record" in r.stdout, r.stderr
+    for args in (["replay", str(tmp_path / "bag")], ["record", str(tmp_path / "out")]):
+        r = run(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "part of the 'bag' extra: pip install 'payload_id[bag]'" in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr
+    csv = tmp_path / "rec.csv"
+    assert run("simulate", str(csv)).returncode == 0 and csv.exists()
+    r = run("identify", str(csv), "--method", "modal")
+    assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr

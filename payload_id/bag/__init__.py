@@ -4,24 +4,29 @@
 regularly flushed MCAP chunks; :func:`open_bag` reads complete, truncated or partly corrupt
 bags in log-time order and reports what was lost. No ROS or DDS import.
 """
-from payload_id.bag.reader import (
-    BagMessage,
-    BagReader,
-    BagWarning,
-    ReadReport,
-    TopicInfo,
-    TypeMismatch,
-    open_bag,
-)
-from payload_id.bag.writer import (
-    DEFAULT_CHUNK_SIZE,
-    INFINITE_DURATION,
-    BagError,
-    BagWriter,
-    absolute_topic,
-    default_qos,
-    qos_profile,
-)
+from typing import Any
+
+# The names below load their module (and with it mcap / rosbags, the ``bag`` extra) on first
+# use, so ``payload_id.bag.commands`` registers ``payload-id record`` / ``replay`` in an
+# installation without the extra, where running them says which extra to install.
+_EXPORTS = {
+    "BagMessage": "reader", "BagReader": "reader", "BagWarning": "reader",
+    "ReadReport": "reader", "TopicInfo": "reader", "TypeMismatch": "reader",
+    "open_bag": "reader",
+    "DEFAULT_CHUNK_SIZE": "writer", "INFINITE_DURATION": "writer", "BagError": "writer",
+    "BagWriter": "writer", "absolute_topic": "writer", "default_qos": "writer",
+    "qos_profile": "writer",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'payload_id.bag' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(f"payload_id.bag.{module}"), name)
+
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",

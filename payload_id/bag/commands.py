@@ -109,8 +109,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add ``record`` and ``replay`` to the ``payload-id`` subcommands."""
-    from payload_id.bag.replay import DEFAULT_PARAMS_FILE
-    from payload_id.bag.recorder import SUITE_TOPICS
+    # light imports only: the commands register without the bag extra (running them says
+    # which extra to install)
+    from payload_id.config import DEFAULT_MSG_CONFIG as DEFAULT_PARAMS_FILE
+    from payload_id.nodes.samples import TOPIC_TYPES
+
+    SUITE_TOPICS = tuple(TOPIC_TYPES)  # what payload_id.bag.recorder records by default
 
     r = subparsers.add_parser(
         "record", help="record the suite's DDS topics into a rosbag2 MCAP bag",

@@ -55,6 +55,7 @@ import numpy as np
 
 from payload_id.bag.reader import BagMessage, BagReader, BagWarning, ReadReport, open_bag
 from payload_id.bag.writer import BagError, absolute_topic
+from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.nodes.alignment import CLOCK_RESET_MESSAGES
 from payload_id.nodes.samples import (
     TOPIC_COVARIANCE,
@@ -84,7 +85,7 @@ __all__ = [
     "replay",
 ]
 
-DEFAULT_PARAMS_FILE = "paper_full_states.yaml"
+DEFAULT_PARAMS_FILE = DEFAULT_MSG_CONFIG
 #: Reorder tolerance [messages] when sorting by header stamp (10 s of both topics at 1 kHz).
 DEFAULT_REORDER_WINDOW = 20_000
 _DIAG_NAME = "identifier: payload estimate"
