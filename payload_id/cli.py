@@ -30,11 +30,15 @@ def identifier_main(argv: list[str] | None = None) -> int:
 
 
 # --- data files ------------------------------------------------------------------------------
+class DataFileError(ValueError):
+    """A data file that cannot be read or written as asked (the commands exit 2 on it)."""
+
+
 def load_data(path: str | Path) -> dict[str, np.ndarray]:
     """.npz or .csv with columns ``t`` [s], ``tau`` [N m] and one per output channel."""
     path = Path(path)
     if not path.exists():
-        raise SystemExit(f"error: data file {path} does not exist")
+        raise DataFileError(f"data file {path} does not exist")
     if path.suffix == ".npz":
         with np.load(path, allow_pickle=False) as z:
             data = {k: np.asarray(z[k], dtype=float) for k in z.files}
@@ -44,23 +48,23 @@ def load_data(path: str | Path) -> dict[str, np.ndarray]:
             try:
                 header = [h.strip() for h in next(reader)]
             except StopIteration:
-                raise SystemExit(f"error: {path} is empty") from None
+                raise DataFileError(f"{path} is empty") from None
             rows = []
             for lineno, row in enumerate(reader, start=2):
                 if len(row) != len(header):
-                    raise SystemExit(f"error: {path}:{lineno}: {len(row)} values, header has "
+                    raise DataFileError(f"{path}:{lineno}: {len(row)} values, header has "
                                      f"{len(header)} columns")
                 try:
                     rows.append([float(v) for v in row])
                 except ValueError as exc:
-                    raise SystemExit(f"error: {path}:{lineno}: {exc}") from None
+                    raise DataFileError(f"{path}:{lineno}: {exc}") from None
         arr = np.array(rows, dtype=float).reshape(-1, len(header))
         data = {h: arr[:, i] for i, h in enumerate(header)}
     else:
-        raise SystemExit(f"error: {path}: expected a .npz or .csv file")
+        raise DataFileError(f"{path}: expected a .npz or .csv file")
     for key in ("t", "tau"):
         if key not in data:
-            raise SystemExit(f"error: {path} has no '{key}' column (has {sorted(data)})")
+            raise DataFileError(f"{path} has no '{key}' column (has {sorted(data)})")
     return data
 
 
@@ -76,7 +80,7 @@ def save_data(path: str | Path, t: np.ndarray, tau: np.ndarray, channels: dict[s
             for row in zip(*cols.values()):
                 w.writerow([repr(float(v)) for v in row])
     else:
-        raise SystemExit(f"error: {path}: expected a .npz or .csv file name")
+        raise DataFileError(f"{path}: expected a .npz or .csv file name")
 
 
 def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
@@ -113,7 +117,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except (ConfigError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    data = load_data(args.data)
+    try:
+        data = load_data(args.data)
+    except DataFileError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         window = Window.from_channels(data["t"], data["tau"], data, cfg.sensors,
                                       theta_offset=cfg.plant.working_point if args.absolute_theta else 0.0)

@@ -68,7 +68,9 @@ def test_bad_inputs_and_outputs_are_errors_before_any_work(tmp_path):
             (["simulate", str(tmp_path / "no" / "r.npz")], "does not exist"),
             (["simulate", str(tmp_path / "r.txt")], "expected a .npz or .csv"),
             (["identify", str(tmp_path / "r.npz"), "--json", str(tmp_path / "no" / "e.json")],
-             "does not exist")):
+             "does not exist"),
+            (["identify", str(tmp_path / "missing.csv")], "data file"),  # had exited 1
+            (["identify", str(tmp_path / "bad.yaml")], "expected a .npz or .csv")):
         r = run(*args)
         assert r.returncode == 2 and "error: " in r.stderr and text in r.stderr, (args, r.stderr)
         assert "Traceback" not in r.stderr

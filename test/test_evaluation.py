@@ -397,3 +397,18 @@ def test_accuracy_command(capsys):
     assert rc in (0, 1)
     assert "| paper_full | modal |" in text and "Cramér-Rao bounds" in text
     assert main(["accuracy", "--scenario", "nope"]) == 2
+
+
+def test_reproduce_without_matplotlib_stops_before_the_monte_carlo(tmp_path, monkeypatch, capsys):
+    # it used to run every window first and fail at the figures, minutes later, with no report
+    import importlib.util
+
+    from payload_id.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    out = tmp_path / "rep"
+    rc = main(["reproduce", "--runs", "2", "--out", str(out), "--progress", "off"])
+    assert rc == 2 and "--no-figures" in capsys.readouterr().err
+    assert not out.exists()  # nothing was run

@@ -73,6 +73,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.runs < 2:
         print("error: --runs must be >= 2", file=sys.stderr)
         return 2
+    if not args.no_figures:
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:  # before minutes of Monte Carlo
+            print("error: the figures need matplotlib: pip install 'payload_id[plot]' (or pip "
+                  "install matplotlib), or use --no-figures", file=sys.stderr)
+            return 2
     levels = tuple(args.noise) if args.noise else DEFAULT_NOISE_LEVELS
     progress = {"auto": None, "on": True, "off": False}[args.progress]
     bsettings = None
