@@ -1088,3 +1088,16 @@ def test_ignored_ros_switches_and_namespaces():
 
 if __name__ == "__main__":
     ROLES[sys.argv[1]](sys.argv[2:])
+
+
+def test_record_with_nothing_to_record_says_so(dds_env, tmp_path):
+    # a recorder that matched no publisher (other domain, namespace or --loopback choice)
+    # wrote an empty bag and exited 0 without a word
+    out = tmp_path / "empty_bag"
+    r = subprocess.run([sys.executable, "-m", "payload_id.cli", "record", str(out),
+                        "--loopback", "--duration", "0.5"], env=dds_env, capture_output=True,
+                       text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "wrote 0 message(s)" in r.stdout
+    assert "warning: nothing was recorded" in r.stderr and "--loopback" in r.stderr
+    assert (out / "metadata.yaml").exists()

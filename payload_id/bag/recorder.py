@@ -394,4 +394,10 @@ def record(path: str | Path, *, duration_s: float | None = None,
         print(f"stopped ({summary.stopped_by}) after {summary.wall_s:.1f} s; wrote "
               f"{summary.total} message(s) to {summary.path}", file=stream)
         print(summary.table(), file=stream, flush=True)
+        if summary.total == 0:
+            print(f"warning: nothing was recorded: no publisher of these topics was seen on "
+                  f"ROS_DOMAIN_ID {rec.domain_id}. Are the nodes running on this domain, in "
+                  f"this namespace, and with the same --loopback choice (a loopback-only "
+                  f"process does not discover one on the network)?", file=sys.stderr,
+                  flush=True)
     return summary
