@@ -187,6 +187,17 @@ def test_live_round_trip_replay_equals_live_estimates(live: dict) -> None:
           f"{cmp.max_rel_diff:.2g}")
 
 
+def test_replay_with_another_method_names_the_live_one(live: dict) -> None:
+    # the live window diagnostics name their method, so a replay with another one says which
+    # to use instead of guessing at "other parameters"
+    res = replay(live["bag"], {"identification.method": "ml"}, params_file=PARAMS_FILE)
+    assert res.live_methods == {"modal"}
+    cmp = res.compare_live()
+    assert cmp is not None and not cmp.equal() and cmp.live_methods == ("modal",)
+    assert "the live identifier ran method modal, this replay ml: replay with --method modal" \
+        in cmp.summary(), cmp.summary()
+
+
 def test_live_bag_metadata_and_third_party_readers(live: dict) -> None:
     bag = live["bag"]
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]

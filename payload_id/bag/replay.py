@@ -184,6 +184,10 @@ class LiveComparison:
     live_only: tuple[int, ...]
     max_rel_diff: float
     status_mismatches: tuple[int, ...] = ()
+    #: the methods the live identifier's window diagnostics name (bags recorded since the
+    #: identifier publishes it) and the replay's method
+    live_methods: tuple[str, ...] = ()
+    replay_method: str = ""
 
     def equal(self, rtol: float = 1e-12) -> bool:
         """Same windows, same statuses, values within ``rtol``."""
@@ -209,6 +213,10 @@ class LiveComparison:
         if not extra and self.max_rel_diff <= 1e-6:
             return text + ("; the same estimates to rounding (the live run used another "
                            "version of payload_id, numpy or BLAS?)")
+        if self.live_methods and self.replay_method not in self.live_methods:
+            live = ", ".join(self.live_methods)
+            return text + (f"; the live identifier ran method {live}, this replay "
+                           f"{self.replay_method}: replay with --method {self.live_methods[0]}")
         return text + "; the live identifier ran with other parameters?"
 
 
@@ -232,6 +240,7 @@ class ReplayResult:
     reorder window); ``diagnostics``: every diagnostic the node published (incl. the final
     one); ``live``: the live identifier's estimates found in the bag; ``live_status``: window
     stamp -> live diagnostic status; ``live_final``: the live final diagnostic values;
+    ``live_methods``: the methods named by the live window diagnostics;
     ``read_report``: what the bag reader could not read; ``notes``: hints about the input;
     ``wall_s``: replay wall time; ``span_s``: header-stamp span of the fed messages.
     """
@@ -251,6 +260,7 @@ class ReplayResult:
     live: list[LiveWindow] = field(default_factory=list)
     live_status: dict[int, str] = field(default_factory=dict)
     live_final: dict[str, str] = field(default_factory=dict)
+    live_methods: set[str] = field(default_factory=set)
     read_report: ReadReport = field(default_factory=ReadReport)
     notes: list[str] = field(default_factory=list)
     wall_s: float = 0.0
@@ -301,7 +311,9 @@ class ReplayResult:
         mismatch = sorted(s for s, st in self.live_status.items()
                           if s in status and status[s] != st)
         return LiveComparison(tuple(matched), tuple(sorted(set(mine) - set(live))),
-                              tuple(sorted(set(live) - set(mine))), worst, tuple(mismatch))
+                              tuple(sorted(set(live) - set(mine))), worst, tuple(mismatch),
+                              tuple(sorted(self.live_methods)),
+                              str(self.params.get("identification.method", "paper")))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN/inf -> None)."""
@@ -642,6 +654,8 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
                     result.live_final = values
                 elif "window_end" in values and "status" in values:
                     result.live_status[d.stamp_ns] = values["status"]
+                    if "method" in values:
+                        result.live_methods.add(values["method"])
     for run in tentative:  # too few to be a new clock
         pending.extend(run)
     if held is not None:  # only one topic started over

@@ -560,7 +560,7 @@ class IdentifierNode:
     @staticmethod
     def _estimate_values(est: Estimate) -> list[tuple[str, str]]:
         q = est.quality
-        vals = [("status", est.status), ("order", _fmt(est.order)),
+        vals = [("status", est.status), ("method", est.method), ("order", _fmt(est.order)),
                 ("sv_gap", _fmt(q.get("sv_gap", math.nan))),
                 ("fit", _fmt(q.get("okid_fit", math.nan))),
                 ("relative_sd", _fmt(q.get("relative_sd", math.nan))),
