@@ -133,6 +133,9 @@ def test_two_processes_identify_track_change_and_lose_nothing(dds):
     # every window diagnostic OK; the final one counts every sample, none lost
     window_diags = [d for d in diagnostics if "final" not in dict(d.values)]
     assert window_diags and all(d.level == 0 for d in window_diags), window_diags
+    # and the identifier's own log shows every window's result (no ROS 2 tools needed)
+    for d in window_diags:
+        assert d.message in id_log, (d.message, id_log[-2000:])
     final = [dict(d.values) for d in diagnostics if dict(d.values).get("final") == "true"]
     assert final, f"no final diagnostics; identifier log:\n{id_log}"
     f = final[-1]

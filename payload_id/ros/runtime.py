@@ -39,6 +39,7 @@ from typing import Any, Callable, Protocol
 from payload_id.nodes.simulator import DEFAULT_DISCOVERY_QUIET_S
 from payload_id.nodes.samples import (
     CONTROL_TOPIC_TYPES,
+    TOPIC_DIAGNOSTICS,
     TOPIC_JOINT_STATES,
     TOPIC_LINK_STATES,
     TOPIC_PROGRESS,
@@ -114,12 +115,21 @@ class Runtime(Protocol):
 
 
 class _Outputs:
-    def __init__(self, runtime: Runtime, topics: list[str]):
+    """The node's publishers; with ``log_windows`` each window's diagnostic (its estimate and
+    status, or why there is none) is also logged, so a node run without ROS 2 tools shows its
+    results in its log (INFO when OK, WARN otherwise)."""
+
+    def __init__(self, runtime: Runtime, topics: list[str], log_windows: bool = False):
         self.publishers = {t: runtime.create_publisher(t, TOPIC_TYPES[t]) for t in topics}
+        self._log = runtime.log if log_windows else None
 
     def publish(self, publications: list[Publication]) -> None:
         for pub in publications:
             self.publishers[pub.topic].publish(pub.sample)
+            if self._log is not None and pub.topic == TOPIC_DIAGNOSTICS:
+                for d in (pub.sample if isinstance(pub.sample, tuple) else (pub.sample,)):
+                    if any(k == "window_end" for k, _ in d.values):
+                        self._log("info" if d.level == 0 else "warn", d.message)
 
 
 def _matched_subscriptions(pub: Any) -> int | None:
@@ -546,7 +556,7 @@ def host_identifier(runtime: Runtime, node: Any) -> None:
     A timer every :data:`POLL_PERIOD_S` seconds publishes ``node.poll()`` (results of
     background identification, if the node has ``poll``) and reports the consumption progress
     on ``payload/progress`` (module doc); at the end ``node.flush()`` is published."""
-    outputs = _Outputs(runtime, list(node.OUTPUT_TOPICS))
+    outputs = _Outputs(runtime, list(node.OUTPUT_TOPICS), log_windows=True)
     progress = _Progress(runtime)
     poll = getattr(node, "poll", None)
 
