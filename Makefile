@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test test-humble bench venv clean
 
 venv: $(STAMP)
 
@@ -25,9 +25,19 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
+# the whole suite on ROS 2 Humble's Python and numerical stack (Python 3.10, numpy 1.21.5,
+# scipy 1.8.0, matplotlib 3.5: .ci/humble-constraints.txt), in its own venv
+HUMBLE_PYTHON ?= python3.10
+HUMBLE_VENV ?= .venv-humble
+test-humble:
+	$(HUMBLE_PYTHON) -m venv $(HUMBLE_VENV)
+	$(HUMBLE_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(HUMBLE_VENV)/bin/python -m pip install --quiet -c .ci/humble-constraints.txt -e '.[dds,bag,plot,test]'
+	$(HUMBLE_VENV)/bin/python -m pytest -q test
+
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'
 	$(PY) -m payload_id.cli bench
 
 clean:
-	rm -rf $(VENV) build install log *.egg-info
+	rm -rf $(VENV) $(HUMBLE_VENV) build install log *.egg-info
