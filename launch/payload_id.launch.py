@@ -17,7 +17,7 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
-from payload_id.nodes.samples import TOPIC_TYPES
+from payload_id.nodes.samples import SUITE_TOPICS
 
 PACKAGE = 'payload_id'
 
@@ -31,7 +31,7 @@ def _namespace_prefix(namespace):
 def _record_topics(namespace):
     """Absolute names of every suite topic: ros2 bag record resolves names in '/'."""
     prefix = _namespace_prefix(namespace)
-    return [topic if topic.startswith('/') else [prefix, '/' + topic] for topic in TOPIC_TYPES]
+    return [topic if topic.startswith('/') else [prefix, '/' + topic] for topic in SUITE_TOPICS]
 
 
 def generate_launch_description():

@@ -112,9 +112,7 @@ def register(subparsers: Any) -> None:
     # light imports only: the commands register without the bag extra (running them says
     # which extra to install)
     from payload_id.config import DEFAULT_MSG_CONFIG as DEFAULT_PARAMS_FILE
-    from payload_id.nodes.samples import TOPIC_TYPES
-
-    SUITE_TOPICS = tuple(TOPIC_TYPES)  # what payload_id.bag.recorder records by default
+    from payload_id.nodes.samples import SUITE_TOPICS
 
     r = subparsers.add_parser(
         "record", help="record the suite's DDS topics into a rosbag2 MCAP bag",

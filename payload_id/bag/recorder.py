@@ -2,7 +2,7 @@
 
 :class:`Recorder` is a DDS participant of the built-in runtime's wire format (``rt/`` topics,
 ROS 2 DDS type names, XCDR1, ``typehash=`` USER_DATA; see :mod:`payload_id.ros.dds.runtime`)
-that subscribes to every suite topic (:data:`payload_id.nodes.samples.TOPIC_TYPES`:
+that subscribes to every suite topic (:data:`payload_id.nodes.samples.SUITE_TOPICS`:
 ``joint_states``, ``link_states``, ``payload/truth``, ``payload/estimate``,
 ``payload/covariance``, ``payload/eigenvalues`` and the absolute ``/diagnostics``), relative
 names resolved against the namespace and remappings as for a node. Each received sample is
@@ -43,12 +43,10 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from payload_id.bag.writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter
-from payload_id.nodes.samples import TOPIC_QOS, TOPIC_TYPES
+from payload_id.nodes.samples import SUITE_TOPICS, TOPIC_QOS, TOPIC_TYPES
 
 __all__ = ["RECORDER_DEPTH", "RecordSummary", "Recorder", "SUITE_TOPICS", "resolve_suite_topics"]
 
-#: Every suite topic (relative names, except the absolute /diagnostics).
-SUITE_TOPICS: tuple[str, ...] = tuple(TOPIC_TYPES)
 #: History depth of the recorder's readers.
 RECORDER_DEPTH = 10000
 _TAKE_BATCH = 512

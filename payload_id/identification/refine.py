@@ -116,8 +116,6 @@ class OutputErrorModel:
         self.zeta = float(plant.damping_ratio)
         self.cd, self.cv, self.ca = sensors.output_matrices(model)
         self.n_out = len(sensors)
-        self._cache_key: tuple | None = None
-        self._cache_val = None
         #: quantities that depend on the model only, computed once by their users (the modal
         #: stage's start grid, its periodogram tapers per window length): see :meth:`derive`
         self.derived: dict = {}

@@ -27,6 +27,9 @@ TOPIC_TYPES = {
     TOPIC_EIGENVALUES: "std_msgs/msg/Float64MultiArray",
     TOPIC_DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
+#: Every suite topic (relative names, except the absolute /diagnostics): what ``payload-id
+#: record`` and the launch file's ``record:=true`` record by default.
+SUITE_TOPICS: tuple[str, ...] = tuple(TOPIC_TYPES)
 
 #: QoS per topic: ("reliable", depth, durability). Measurements: deep queue so a 1 kHz burst is
 #: not overwritten; results: depth 1, transient local (latched).
