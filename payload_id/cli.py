@@ -53,7 +53,7 @@ def load_data(path: str | Path) -> dict[str, np.ndarray]:
             for lineno, row in enumerate(reader, start=2):
                 if len(row) != len(header):
                     raise DataFileError(f"{path}:{lineno}: {len(row)} values, header has "
-                                     f"{len(header)} columns")
+                                        f"{len(header)} columns")
                 try:
                     rows.append([float(v) for v in row])
                 except ValueError as exc:
