@@ -10,6 +10,7 @@ import argparse
 import csv
 import json
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,15 @@ def load_data(path: str | Path) -> dict[str, np.ndarray]:
     path = Path(path)
     if not path.exists():
         raise DataFileError(f"data file {path} does not exist")
+    try:
+        return _read_data(path)
+    except DataFileError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
+        raise DataFileError(f"{path}: cannot be read as a .npz/.csv record: {exc}") from None
+
+
+def _read_data(path: Path) -> dict[str, np.ndarray]:
     if path.suffix == ".npz":
         with np.load(path, allow_pickle=False) as z:
             data = {k: np.asarray(z[k], dtype=float) for k in z.files}
@@ -326,18 +336,23 @@ def _register_modules(sub) -> None:
 
 #: third-party packages of the optional extras (setup.py extras_require) -> the extra
 OPTIONAL_PACKAGES = {"mcap": "bag", "rosbags": "bag", "zstandard": "bag", "cyclonedds": "dds",
-                     "threadpoolctl": "dds", "matplotlib": "plot", "mdof": "bench",
-                     "nfoursid": "bench"}
+                     "matplotlib": "plot", "mdof": "bench", "nfoursid": "bench"}
 
 
 def missing_extra(exc: ModuleNotFoundError) -> str | None:
     """``pip install 'payload_id[EXTRA]'`` advice when ``exc`` is a missing optional package."""
+    import importlib.util
+
     root = (exc.name or "").split(".")[0]
     extra = OPTIONAL_PACKAGES.get(root)
-    if extra is None:
+    try:
+        absent = extra is not None and importlib.util.find_spec(root) is None
+    except (ImportError, ValueError):
+        absent = True
+    if not absent:  # installed but broken (a missing submodule): the real error, not advice
         return None
     return (f"this command needs {root}, part of the '{extra}' extra: pip install "
-            f"'payload_id[{extra}]' (or, from a clone, pip install '.[{extra}]')")
+            f"'payload_id[{extra}]' (or, from a clone, pip install '.[{extra}]'); {exc}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -62,6 +62,9 @@ def test_bad_inputs_and_outputs_are_errors_before_any_work(tmp_path):
     estimate and then lost it in a traceback)."""
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    plant:\n      density: -3.0\n")
+    (tmp_path / "dir.csv").mkdir()
+    (tmp_path / "bin.csv").write_bytes(bytes(range(256)) * 4)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip archive")
     for args, text in (
             (["simulate", str(tmp_path / "r.npz"), "--params-file", str(bad)], "plant.density"),
             (["simulate", str(tmp_path / "r.npz"), "--params-file", "nope.yaml"], "not found"),
@@ -70,7 +73,10 @@ def test_bad_inputs_and_outputs_are_errors_before_any_work(tmp_path):
             (["identify", str(tmp_path / "r.npz"), "--json", str(tmp_path / "no" / "e.json")],
              "does not exist"),
             (["identify", str(tmp_path / "missing.csv")], "data file"),  # had exited 1
-            (["identify", str(tmp_path / "bad.yaml")], "expected a .npz or .csv")):
+            (["identify", str(tmp_path / "bad.yaml")], "expected a .npz or .csv"),
+            (["identify", str(tmp_path / "dir.csv")], "cannot be read"),      # a directory
+            (["identify", str(tmp_path / "bin.csv")], "cannot be read"),      # binary bytes
+            (["identify", str(tmp_path / "bad.npz")], "cannot be read")):     # not a zip
         r = run(*args)
         assert r.returncode == 2 and "error: " in r.stderr and text in r.stderr, (args, r.stderr)
         assert "Traceback" not in r.stderr
@@ -102,5 +108,12 @@ def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
         assert "Traceback" not in r.stderr
     csv = tmp_path / "rec.csv"
     assert run("simulate", str(csv)).returncode == 0 and csv.exists()
+    # an installed package that fails inside (here a missing submodule) is a real error, not
+    # "install the extra": the traceback names the module
+    broken = code.replace("('mcap', 'rosbags', 'zstandard', 'cyclonedds')", "('rosbags.rosbag2',)")
+    r = subprocess.run([sys.executable, "-c", broken, "replay", str(tmp_path / "bag")],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert r.returncode != 0 and "rosbags.rosbag2" in r.stderr and "extra" not in r.stderr, \
+        r.stderr
     r = run("identify", str(csv), "--method", "modal")
     assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr

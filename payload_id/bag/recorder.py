@@ -384,6 +384,10 @@ def record(path: str | Path, *, duration_s: float | None = None,
         for sig in previous:
             signal.signal(sig, signal.SIG_IGN)
         try:
+            matched = rec.matched_publications() if stream else {}
+        except Exception:  # noqa: BLE001 - only for the hint below
+            matched = {}
+        try:
             summary = rec.close()
         finally:
             for sig, old in previous.items():
@@ -392,7 +396,11 @@ def record(path: str | Path, *, duration_s: float | None = None,
         print(f"stopped ({summary.stopped_by}) after {summary.wall_s:.1f} s; wrote "
               f"{summary.total} message(s) to {summary.path}", file=stream)
         print(summary.table(), file=stream, flush=True)
-        if summary.total == 0:
+        if summary.total == 0 and any(matched.values()):
+            print("warning: nothing was recorded, although publishers matched ("
+                  + ", ".join(f"{t}: {n}" for t, n in matched.items() if n)
+                  + "): they sent nothing while the recorder ran", file=sys.stderr, flush=True)
+        elif summary.total == 0:
             print(f"warning: nothing was recorded: no publisher of these topics was seen on "
                   f"ROS_DOMAIN_ID {rec.domain_id}. Are the nodes running on this domain, in "
                   f"this namespace, and with the same --loopback choice (a loopback-only "

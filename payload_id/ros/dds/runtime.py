@@ -76,7 +76,7 @@ from payload_id.ros.dds.types import (
 
 #: Environment variable that forces the loopback-only CycloneDDS configuration.
 ENV_LOOPBACK = "PAYLOAD_ID_DDS_LOOPBACK"
-#: Environment variable that enables ros_discovery_info: "iron" (or 1/jazzy/...) / "humble".
+#: Environment variable that enables ros_discovery_info: "humble" or "iron" (Iron, Jazzy, ...).
 ENV_DISCOVERY_INFO = "PAYLOAD_ID_DDS_DISCOVERY_INFO"
 #: DDS topic of the ROS graph discovery messages (no ``rt/`` prefix).
 DISCOVERY_TOPIC = "ros_discovery_info"
@@ -519,6 +519,8 @@ class DdsRuntime:
         self.domain_id = domain_id_from_env() if domain_id is None else int(domain_id)
         if not 0 <= self.domain_id <= MAX_DOMAIN_ID:
             raise ValueError(f"domain id {self.domain_id} is outside [0, {MAX_DOMAIN_ID}]")
+        # checked before any DDS entity exists: a bad value must not announce a participant
+        discovery = discovery_info_mode(discovery_info)
         self.cyclonedds_uri = configure_cyclonedds_uri(loopback)
         self._note_domain_config()
 
@@ -536,7 +538,7 @@ class DdsRuntime:
         self._spinning = False
         self._closed = False
         self.signal_received: int | None = None
-        self.discovery_info = discovery_info_mode(discovery_info)
+        self.discovery_info = discovery
         self._discovery_writer: DataWriter | None = None
         if self.discovery_info:
             self._create_discovery_writer()
