@@ -56,3 +56,17 @@ def test_package_xml_and_setup_py_agree():
     assert re.search(r"package_name = ['\"]payload_id['\"]", setup)
     for script in ("simulator", "identifier", "payload-id"):
         assert f'"{script} = ' in setup
+
+
+def test_cli_optional_packages_are_in_the_extras_they_name():
+    # payload_id.cli.OPTIONAL_PACKAGES tells a user which extra to install: it must agree with
+    # setup.py's extras_require
+    from payload_id.cli import OPTIONAL_PACKAGES
+
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    extras = next(kw.value for node in ast.walk(tree) if isinstance(node, ast.Call)
+                  for kw in node.keywords if kw.arg == "extras_require")
+    declared = {k: {re.split(r"[<>=!~\[; ]", v, maxsplit=1)[0].lower() for v in vals}
+                for k, vals in ast.literal_eval(extras).items()}
+    for package, extra in OPTIONAL_PACKAGES.items():
+        assert package in declared.get(extra, set()), (package, extra, declared)

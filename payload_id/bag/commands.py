@@ -43,9 +43,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         summary = record(args.out, duration_s=args.duration, **kwargs)
     except (BagError, RosArgsError, ValueError) as exc:
         return _error(str(exc))
-    except ImportError as exc:
-        return _error(f"recording needs cyclonedds, rosbags and mcap ({exc}); "
-                      "pip install 'payload_id[dds,bag]'", EXIT_FAILURE)
+    # a missing cyclonedds / rosbags / mcap: payload_id.cli.main names the extra to install
     return EXIT_OK if summary is not None else EXIT_FAILURE
 
 
@@ -87,7 +85,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     sys.stderr.flush()
     if not args.quiet:
-        method = result.params.get("identification.method", "paper")
+        method = result.method
         print(f"replay of {args.bag}: {result.topics['joint_states']} + "
               f"{result.topics['link_states']}; identifier parameters from "
               f"{args.params_file or '(defaults)'}, method {method}")

@@ -248,6 +248,8 @@ class ReplayResult:
     bag: Path
     topics: dict[str, str]
     params: dict[str, Any]
+    #: the identification method the replay ran (the node's resolved configuration)
+    method: str = ""
     windows: list[ReplayWindow] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
     messages: int = 0
@@ -312,8 +314,7 @@ class ReplayResult:
                           if s in status and status[s] != st)
         return LiveComparison(tuple(matched), tuple(sorted(set(mine) - set(live))),
                               tuple(sorted(set(live) - set(mine))), worst, tuple(mismatch),
-                              tuple(sorted(self.live_methods)),
-                              str(self.params.get("identification.method", "paper")))
+                              tuple(sorted(self.live_methods)), self.method)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN/inf -> None)."""
@@ -323,6 +324,7 @@ class ReplayResult:
             "bag": str(self.bag),
             "topics": dict(self.topics),
             "params": {k: v for k, v in self.params.items()},
+            "method": self.method,
             "windows": [w.to_dict() for w in self.windows],
             "counters": dict(self.counters),
             "messages": self.messages,
@@ -518,7 +520,7 @@ def _replay_bag(node: Any, bag_path: str | Path, raw: dict[str, Any], joint: str
         diag_topic = _optional(reader, TOPIC_DIAGNOSTICS, TOPIC_TYPES[TOPIC_DIAGNOSTICS])
         wanted = [t for t in (joint, link, est_topic, cov_topic, diag_topic) if t]
         result = ReplayResult(Path(bag_path), {"joint_states": joint, "link_states": link},
-                              dict(raw))
+                              dict(raw), node.config.method)
         standard = reader.standard_definition(_JOINT_STATE)
         if not standard:
             result.notes.append(f"the bag's schema of {_JOINT_STATE} differs from ROS 2 "

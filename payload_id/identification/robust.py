@@ -245,10 +245,10 @@ class _Reduced:
     root: np.ndarray     # (r, nb): S = root^T root on its numerical range
     z: np.ndarray        # (m, r): root-coordinates of the projected data
     resid2: np.ndarray   # (m,) |P_perp y_i|^2
+    residual: np.ndarray  # (m, K) y_i - fit_i on the whole basis (its energies are resid2)
     rank: int
     cols: np.ndarray | None = None   # columns the model predicts (others: profiled nuisance)
     rank_full: int = 0               # rank of the whole basis (residual dof = K - rank_full)
-    residual: np.ndarray | None = None  # (m, K) y_i - fit_i on the whole basis
 
 
 def _fit(b: np.ndarray, y: np.ndarray):
@@ -276,8 +276,8 @@ def _reduce(basis: ModalBasis, y: np.ndarray, nuisance: list[int] | None = None)
     yy = np.einsum("ij,ij->i", y, y)
     rank = int(lam_k.size)
     if not nuisance:
-        return _Reduced(gram, h, yy, np.sqrt(lam_k)[:, None] * vec_k.T, zf, resid2, rank,
-                        None, rank, e)
+        return _Reduced(gram, h, yy, np.sqrt(lam_k)[:, None] * vec_k.T, zf, resid2, e, rank,
+                        None, rank)
     nu = np.asarray(sorted(nuisance))
     skip = set(nu.tolist())
     cols = np.array([c for c in range(b.shape[1]) if c not in skip], dtype=np.intp)
@@ -291,7 +291,7 @@ def _reduce(basis: ModalBasis, y: np.ndarray, nuisance: list[int] | None = None)
     lam2, vec2 = lam2[k2], vec2[:, k2]
     root = np.sqrt(lam2)[:, None] * vec2.T
     z = (heff @ vec2) / np.sqrt(lam2)[None, :]
-    return _Reduced(geff, heff, yy, root, z, resid2, int(k2.sum()), cols, rank, e)
+    return _Reduced(geff, heff, yy, root, z, resid2, e, int(k2.sum()), cols, rank)
 
 
 def _vp_cost(omega1: float, j1: int, omegas: np.ndarray, model: OutputErrorModel, u, y, w,

@@ -127,9 +127,9 @@ class _Outputs:
         for pub in publications:
             self.publishers[pub.topic].publish(pub.sample)
             if self._log is not None and pub.topic == TOPIC_DIAGNOSTICS:
-                for d in (pub.sample if isinstance(pub.sample, tuple) else (pub.sample,)):
-                    if any(k == "window_end" for k, _ in d.values):
-                        self._log("info" if d.level == 0 else "warn", d.message)
+                d = pub.sample  # a DiagnosticSample: the node publishes one status at a time
+                if any(k == "window_end" for k, _ in d.values):
+                    self._log("info" if d.level == 0 else "warn", d.message)
 
 
 def _matched_subscriptions(pub: Any) -> int | None:
