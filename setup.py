@@ -28,7 +28,8 @@ setup(
         "dds": ["cyclonedds>=11", "threadpoolctl>=3"],
         "bag": ["rosbags>=0.11", "mcap>=1.6", "zstandard", "threadpoolctl>=3"],
         "plot": ["matplotlib>=3.5"],
-        "test": ["pytest>=7", "threadpoolctl>=3"],
+        # colcon: test_colcon.py builds the package as a ROS 2 workspace does
+        "test": ["pytest>=7", "threadpoolctl>=3", "colcon-core>=0.15", "colcon-ros>=0.4"],
         "bench": ["mdof>=0.0.23", "nfoursid>=1.0", "threadpoolctl>=3"],
     },
     zip_safe=True,

@@ -56,10 +56,13 @@ def param_args(values: Mapping[str, Any]) -> list[str]:
 
 
 def node_command(role: str, params_file: str | Path | None = None,
-                 ros_args: Sequence[str] = ()) -> list[str]:
+                 ros_args: Sequence[str] = (), program: Sequence[str] | None = None
+                 ) -> list[str]:
     """``python -m payload_id.ros.executables ROLE --dds --loopback --ros-args
-    [--params-file F] ROS_ARGS...``."""
-    cmd = [sys.executable, "-m", NODE_MODULE, role, "--dds", "--loopback", "--ros-args"]
+    [--params-file F] ROS_ARGS...``; ``program`` replaces ``python -m ... ROLE`` (an installed
+    executable, e.g. ``<prefix>/lib/payload_id/identifier`` as ``ros2 run`` starts it)."""
+    head = list(program) if program is not None else [sys.executable, "-m", NODE_MODULE, role]
+    cmd = head + ["--dds", "--loopback", "--ros-args"]
     if params_file is not None:
         cmd += ["--params-file", str(params_file)]
     return cmd + list(ros_args)
@@ -67,12 +70,12 @@ def node_command(role: str, params_file: str | Path | None = None,
 
 def start_node(role: str, log_path: str | Path, params_file: str | Path | None = None,
                ros_args: Sequence[str] = (), *, env: Mapping[str, str] | None = None,
-               cwd: str | Path | None = None, start_new_session: bool = False
-               ) -> subprocess.Popen:
-    """Start ``node_command(role, params_file, ros_args)`` as a child: stdin and stdout on
-    /dev/null, stderr (where the node logs) to ``log_path`` (truncated)."""
+               cwd: str | Path | None = None, start_new_session: bool = False,
+               program: Sequence[str] | None = None) -> subprocess.Popen:
+    """Start ``node_command(role, params_file, ros_args, program)`` as a child: stdin and
+    stdout on /dev/null, stderr (where the node logs) to ``log_path`` (truncated)."""
     with Path(log_path).open("w") as fh:
-        return subprocess.Popen(node_command(role, params_file, ros_args), env=env,
+        return subprocess.Popen(node_command(role, params_file, ros_args, program), env=env,
                                 cwd=None if cwd is None else str(cwd),
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
                                 start_new_session=start_new_session)
@@ -171,6 +174,7 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
                   after_identifier: Callable[[NodePair], None] | None = None,
                   wait_for_stepping_s: float | None = None,
                   watch_identifier: bool = False,
+                  programs: Mapping[str, Sequence[str]] | None = None,
                   on_tick: Callable[[NodePair, str], float | None] | None = None,
                   spin_s: float = 0.02, drain_s: float = 1.0, drain_spin_s: float = 0.02,
                   stop_timeout_s: float = 15.0, final_timeout_s: float = 10.0) -> NodePair:
@@ -188,13 +192,16 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
     (SIGINT, ``stop_timeout_s``), drains for ``drain_s`` (``on_tick(pair, "drain")`` before
     each spin of ``drain_spin_s``), stops the identifier and waits ``final_timeout_s`` at most
     for its final diagnostics. Whatever happens, no child outlives the call and the monitor is
-    closed; exceptions propagate with ``pair`` filled in so far."""
+    closed; exceptions propagate with ``pair`` filled in so far. ``programs`` maps a role
+    (``"identifier"``, ``"simulator"``) to the command that replaces ``python -m`` for it
+    (:func:`node_command`)."""
     from payload_id.nodes.samples import TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE, TOPIC_TYPES
     from payload_id.ros.dds.runtime import DdsRuntime
     from payload_id.ros.runtime import SIMULATION_STARTS
 
     def start(role: str, args: Sequence[str], log: Path) -> subprocess.Popen:
-        return start_node(role, log, params_file, args, env=env, cwd=cwd)
+        return start_node(role, log, params_file, args, env=env, cwd=cwd,
+                          program=(programs or {}).get(role))
 
     pair.monitor = monitor = DdsRuntime(monitor_name, domain_id=domain, loopback=True,
                                         log_level="warn")
