@@ -17,6 +17,7 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
+from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.nodes.samples import SUITE_TOPICS
 
 PACKAGE = 'payload_id'
@@ -49,7 +50,7 @@ def generate_launch_description():
 
     return LaunchDescription([
         DeclareLaunchArgument(
-            'params_file', default_value='paper_full_states.yaml',
+            'params_file', default_value=DEFAULT_MSG_CONFIG,
             description='params file in share/payload_id/msg_configs, or an absolute path'),
         DeclareLaunchArgument(
             'namespace', default_value='',

@@ -24,6 +24,7 @@ from typing import Any
 
 import pytest
 
+from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.nodes.params import ParameterError, ParameterSpec, resolve
 from payload_id.nodes.samples import (
     TOPIC_COVARIANCE,
@@ -1235,7 +1236,7 @@ def test_launch_arguments_and_defaults(launch_description):
     ld = launch_description
     args = {a.args[0]: a.kwargs["default_value"] for a in ld.entities
             if isinstance(a, DeclareLaunchArgument)}
-    assert args["params_file"] == "paper_full_states.yaml"
+    assert args["params_file"] == DEFAULT_MSG_CONFIG == "paper_full_states.yaml"
     assert args["use_sim_time"] == "false"
     assert args["record"] == "false"
     assert args["namespace"] == ""
