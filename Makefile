@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-humble bench venv clean
+.PHONY: demo test test-humble test-jazzy test-stack bench venv clean
 
 venv: $(STAMP)
 
@@ -25,19 +25,24 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
-# the whole suite on ROS 2 Humble's Python and numerical stack (Python 3.10, numpy 1.21.5,
-# scipy 1.8.0, matplotlib 3.5: .ci/humble-constraints.txt), in its own venv
+# the whole suite on a ROS 2 distribution's Python and numerical stack, in its own venv:
+#   make test-humble  Python 3.10, numpy 1.21.5, scipy 1.8.0, matplotlib 3.5.3 (.ci/humble-constraints.txt)
+#   make test-jazzy   Python 3.12, numpy 1.26.4, scipy 1.11.4, matplotlib 3.8.0 (.ci/jazzy-constraints.txt)
 HUMBLE_PYTHON ?= python3.10
-HUMBLE_VENV ?= .venv-humble
+JAZZY_PYTHON ?= python3.12
 test-humble:
-	$(HUMBLE_PYTHON) -m venv $(HUMBLE_VENV)
-	$(HUMBLE_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(HUMBLE_VENV)/bin/python -m pip install --quiet -c .ci/humble-constraints.txt -e '.[dds,bag,plot,test]'
-	$(HUMBLE_VENV)/bin/python -m pytest -q test
+	$(MAKE) test-stack STACK=humble STACK_PYTHON=$(HUMBLE_PYTHON)
+test-jazzy:
+	$(MAKE) test-stack STACK=jazzy STACK_PYTHON=$(JAZZY_PYTHON)
+test-stack:
+	$(STACK_PYTHON) -m venv .venv-$(STACK)
+	.venv-$(STACK)/bin/python -m pip install --quiet --upgrade pip
+	.venv-$(STACK)/bin/python -m pip install --quiet -c .ci/$(STACK)-constraints.txt -e '.[dds,bag,plot,test]'
+	.venv-$(STACK)/bin/python -m pytest -q test
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'
 	$(PY) -m payload_id.cli bench
 
 clean:
-	rm -rf $(VENV) $(HUMBLE_VENV) build install log *.egg-info
+	rm -rf $(VENV) .venv-humble .venv-jazzy build install log *.egg-info
