@@ -1,6 +1,9 @@
-"""Command line: ``payload-id demo | simulate | identify | sensitivity`` and the node executables.
+"""payload_id's command line: demo, simulation, identification, bags, accuracy, paper, benchmark.
 
-``simulator`` and ``identifier`` (the ``ros2 run`` executables) are thin wrappers over
+One subcommand each: the two-process demo, simulating and identifying records, recording and
+replaying bags, accuracy studies, the paper's tables and figures, and the benchmark.
+
+The node executables ``simulator`` and ``identifier`` (what ``ros2 run`` starts) are
 :mod:`payload_id.ros.executables`, which picks rclpy when it is importable and the built-in DDS
 runtime otherwise.
 """
@@ -16,18 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from payload_id.outputs import output_problem
-
-
-def simulator_main(argv: list[str] | None = None) -> int:
-    from payload_id.ros.executables import simulator_main as run
-
-    return run(argv)
-
-
-def identifier_main(argv: list[str] | None = None) -> int:
-    from payload_id.ros.executables import identifier_main as run
-
-    return run(argv)
 
 
 # --- data files ------------------------------------------------------------------------------
