@@ -54,9 +54,10 @@ def test_every_documented_python_example_is_covered_here() -> None:
     # a new ```python block in one of these files needs its own test below
     counts = {name: len(python_blocks(REPO / name)) for name in
               ("README.md", "docs/accuracy.md", "docs/bags.md", "docs/reproduce.md",
-               "docs/ros2.md", "docs/sensitivity.md")}
+               "docs/ros2.md", "docs/sensitivity.md", "bags/README.md", "benchmarks/README.md")}
     assert counts == {"README.md": 1, "docs/accuracy.md": 1, "docs/bags.md": 1,
-                      "docs/reproduce.md": 1, "docs/ros2.md": 0, "docs/sensitivity.md": 0}
+                      "docs/reproduce.md": 1, "docs/ros2.md": 0, "docs/sensitivity.md": 0,
+                      "bags/README.md": 1, "benchmarks/README.md": 0}
 
 
 def test_readme_example_identifies_the_papers_payload(tmp_path) -> None:
@@ -95,16 +96,31 @@ def test_accuracy_doc_example_runs_each_method_it_names(tmp_path) -> None:
 
 def test_bags_doc_example_replays_a_bag_equal_to_its_live_estimates(tmp_path) -> None:
     """docs/bags.md's Python block on the reference bag (as ``run1``): it prints one line per
-    window, writes windows.json, and the replay equals the live identifier's estimates."""
+    window, writes windows.json, and the replay gives the live identifier's estimates: bit for
+    bit on the numerical stack the bag was made with, to rounding on another (numpy 1.21 / 1.26
+    / 2.5: 1.7e-7 .. 3.3e-7 relative)."""
     (tmp_path / "run1").symlink_to(REPO / "bags" / "paper_payload_change", target_is_directory=True)
     (block,) = python_blocks(REPO / "docs" / "bags.md")
     ns, printed = run_block(block, tmp_path)
     res = ns["res"]
     assert len(res.windows) == 4 and all(w.status == "OK" for w in res.windows)
-    assert res.compare_live().equal(1e-12)
+    cmp = res.compare_live()
+    assert cmp.verdict() in ("equal", "rounding"), cmp.summary()
     assert (tmp_path / "windows.json").is_file()
     lines = printed.splitlines()
     assert len([ln for ln in lines if ln.endswith(" OK ()")]) == 4, printed   # w.reasons: ()
+    (said,) = [ln for ln in lines if ln.startswith("replayed vs live estimates:")]
+    assert "; EQUAL" in said and "DIFFERENT" not in said, said
+
+
+def test_reference_bag_readme_example_replays_it() -> None:
+    """bags/README.md's Python block, from the repository root as its paths are."""
+    (block,) = python_blocks(REPO / "bags" / "README.md")
+    ns, _ = run_block(block, REPO)
+    res = ns["res"]
+    assert [round(w.stamp, 3) for w in res.windows] == [1.8, 6.8, 11.8, 16.8]
+    assert [w.status for w in res.windows] == ["OK"] * 4
+    assert res.compare_live().verdict() in ("equal", "rounding")
 
 
 def test_reproduce_doc_api_imports() -> None:

@@ -645,3 +645,27 @@ def test_one_stale_message_does_not_start_a_timeline(samples: dict, tmp_path: Pa
     res = replay(bag)
     assert res.timelines == [] and [w.stamp_ns for w in res.windows] == [1_800_000_000]
     assert res.counters["duplicates"] == 1 and res.counters["clock_resets"] == 0
+
+
+def test_live_comparison_tells_bit_equality_from_rounding_from_a_difference() -> None:
+    """Bit for bit needs the live identifier's numerical stack: a replay on another numpy /
+    scipy / BLAS gives the same windows and statuses with values 1e-7 apart (1.7e-7 .. 3.3e-7 on
+    the reference bag with ROS 2 Humble's and Jazzy's stacks), which is said as such, not as
+    DIFFERENT; a value further off, or a status or window that differs, is DIFFERENT."""
+    from payload_id.bag.replay import ROUNDING_RTOL, LiveComparison
+
+    def cmp(diff: float, **kw) -> LiveComparison:
+        return LiveComparison(matched=(1_800_000_000, 6_800_000_000), replay_only=(),
+                              live_only=(), max_rel_diff=diff, live_methods=("modal",),
+                              replay_method="modal", **kw)
+
+    assert cmp(0.0).verdict() == "equal" and cmp(0.0).summary().endswith("EQUAL (rtol 1e-12)")
+    near = cmp(1.7e-7)
+    assert near.verdict() == "rounding" and not near.equal()
+    assert "EQUAL TO ROUNDING (rtol 1e-06, not 1e-12: bit for bit needs the numpy, scipy and " \
+        "BLAS" in near.summary(), near.summary()
+    assert cmp(1.7e-7).verdict(rtol=1e-6) == "equal"
+    for other in (cmp(2 * ROUNDING_RTOL), cmp(1.7e-7, status_mismatches=(1_800_000_000,)),
+                  LiveComparison(matched=(1_800_000_000,), replay_only=(6_800_000_000,),
+                                 live_only=(), max_rel_diff=0.0)):
+        assert other.verdict() == "different" and "DIFFERENT (rtol 1e-12)" in other.summary()

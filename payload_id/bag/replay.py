@@ -169,6 +169,11 @@ class LiveWindow:
     status: str = ""
 
 
+#: relative difference within which a replay on another numerical stack (numpy, scipy, BLAS) than
+#: the live identifier's still counts as the same estimates (:meth:`LiveComparison.verdict`)
+ROUNDING_RTOL = 1e-6
+
+
 @dataclass(frozen=True)
 class LiveComparison:
     """Replayed against live estimates, by window stamp.
@@ -194,6 +199,16 @@ class LiveComparison:
         return (bool(self.matched) and not self.replay_only and not self.live_only
                 and not self.status_mismatches and self.max_rel_diff <= rtol)
 
+    def verdict(self, rtol: float = 1e-12) -> str:
+        """``"equal"`` (:meth:`equal` at ``rtol``: bit for bit at the default), ``"rounding"``
+        (the same windows and statuses, values within :data:`ROUNDING_RTOL`: what a replay on
+        another numpy, scipy or BLAS than the live identifier's gives, e.g. 1.7e-7 to 3.3e-7 on
+        the reference bag with the numerical stacks of ROS 2 Humble and Jazzy), or
+        ``"different"``."""
+        if self.equal(rtol):
+            return "equal"
+        return "rounding" if self.equal(max(rtol, ROUNDING_RTOL)) else "different"
+
     def summary(self, rtol: float = 1e-12) -> str:
         head = (f"replayed vs live estimates: {len(self.matched)} window(s) matched by stamp, "
                 f"max relative difference {self.max_rel_diff:.3g}")
@@ -205,14 +220,15 @@ class LiveComparison:
             extra.append(f"{len(self.live_only)} only live ({_stamps(self.live_only)})")
         if self.status_mismatches:
             extra.append(f"status differs at {_stamps(self.status_mismatches)}")
-        same = self.equal(rtol)
-        text = (f"{head}; {'; '.join(extra) + '; ' if extra else ''}"
-                f"{'EQUAL' if same else 'DIFFERENT'} (rtol {rtol:g})")
-        if same:
-            return text
-        if not extra and self.max_rel_diff <= 1e-6:
-            return text + ("; the same estimates to rounding (the live run used another "
-                           "version of payload_id, numpy or BLAS?)")
+        verdict = self.verdict(rtol)
+        text = f"{head}; {'; '.join(extra) + '; ' if extra else ''}"
+        if verdict == "equal":
+            return text + f"EQUAL (rtol {rtol:g})"
+        if verdict == "rounding":
+            return text + (f"EQUAL TO ROUNDING (rtol {ROUNDING_RTOL:g}, not {rtol:g}: bit for "
+                           "bit needs the numpy, scipy and BLAS, and the payload_id, that the "
+                           "live identifier ran with)")
+        text += f"DIFFERENT (rtol {rtol:g})"
         if self.live_methods and self.replay_method not in self.live_methods:
             live = ", ".join(self.live_methods)
             return text + (f"; the live identifier ran method {live}, this replay "
@@ -340,7 +356,8 @@ class ReplayResult:
                 "replay_only_stamps_ns": list(cmp.replay_only),
                 "live_only_stamps_ns": list(cmp.live_only),
                 "status_mismatch_stamps_ns": list(cmp.status_mismatches),
-                "max_rel_diff": cmp.max_rel_diff, "equal": cmp.equal()},
+                "max_rel_diff": cmp.max_rel_diff, "equal": cmp.equal(),
+                "verdict": cmp.verdict()},
             "read": {"complete": rep.complete, "messages": rep.messages,
                      "salvaged_messages": rep.salvaged_messages,
                      "lost_messages": rep.lost_messages, "lost_bytes": rep.lost_bytes,
