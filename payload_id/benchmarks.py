@@ -856,6 +856,14 @@ def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
             "floor_ms": bb["window_checks"] + bb["subspace_start"] + bb["one_pass"]}
 
 
+def _live_verdict(rep: dict[str, Any]) -> str:
+    """yes / to rounding (another numerical stack than the bag's) / no (replay section)."""
+    if rep.get("live_verdict") == "rounding":
+        return (f"to rounding ({_f(rep['live_max_rel_diff'])} relative: this machine's numpy, "
+                "scipy or BLAS is not the one that made the bag)")
+    return _f(rep["equal_to_live"])
+
+
 def _frequency_split_lines(fs: dict[str, Any] | None) -> list[str]:
     """The report's paragraph on where the fast method's time goes (:func:`_frequency_split`)."""
     if not fs:
@@ -1404,6 +1412,8 @@ def bench_replay(plan: Plan, bag: Path | None, workdir: Path, log: _Log) -> dict
             "messages_per_s": res.messages / wall, "x_real_time": res.span_s / wall,
             "x_real_time_cold": res.span_s / walls[0],
             "equal_to_live": None if cmp is None else bool(cmp.equal()),
+            "live_verdict": None if cmp is None else cmp.verdict(),
+            "live_max_rel_diff": None if cmp is None else cmp.max_rel_diff,
             "counters": {k: v for k, v in res.counters.items() if v},
             "notes": list(res.notes)}
 
@@ -1989,7 +1999,7 @@ def render_markdown(r: dict[str, Any]) -> str:
                  f"process {rep['cold_wall_s']:.2f} s ({rep['x_real_time_cold']:.1f}x). "
                  f"{rep['windows']} window(s), {rep['estimates']} estimate(s), identify() "
                  f"{rep['identify_s']:.2f} s of it; replayed estimates equal to the live ones "
-                 f"in the bag: {_f(rep['equal_to_live'])}.")
+                 f"in the bag: {_live_verdict(rep)}.")
         if rep.get("write_seconds") is not None:
             L.append("")
             L.append(f"Writing the generated bag took {rep['write_seconds']:.2f} s (not part of "
