@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-humble test-jazzy test-stack bench venv clean
+.PHONY: demo test test-humble test-jazzy test-newest test-stack bench venv clean
 
 venv: $(STAMP)
 
@@ -28,12 +28,16 @@ test: $(STAMP)
 # the whole suite on a ROS 2 distribution's Python and numerical stack, in its own venv:
 #   make test-humble  Python 3.10, numpy 1.21.5, scipy 1.8.0, matplotlib 3.5.3 (.ci/humble-constraints.txt)
 #   make test-jazzy   Python 3.12, numpy 1.26.4, scipy 1.11.4, matplotlib 3.8.0 (.ci/jazzy-constraints.txt)
+# and on the newest ones: make test-newest (Python 3.13, the newest releases the registry has)
 HUMBLE_PYTHON ?= python3.10
 JAZZY_PYTHON ?= python3.12
+NEWEST_PYTHON ?= python3.13
 test-humble:
 	$(MAKE) test-stack STACK=humble STACK_PYTHON=$(HUMBLE_PYTHON)
 test-jazzy:
 	$(MAKE) test-stack STACK=jazzy STACK_PYTHON=$(JAZZY_PYTHON)
+test-newest:
+	$(MAKE) test-stack STACK=newest STACK_PYTHON=$(NEWEST_PYTHON)
 test-stack:
 	$(STACK_PYTHON) -m venv .venv-$(STACK)
 	.venv-$(STACK)/bin/python -m pip install --quiet --upgrade pip
@@ -45,4 +49,4 @@ bench: $(STAMP)
 	$(PY) -m payload_id.cli bench
 
 clean:
-	rm -rf $(VENV) .venv-humble .venv-jazzy build install log *.egg-info
+	rm -rf $(VENV) .venv-humble .venv-jazzy .venv-newest build install log *.egg-info
