@@ -859,8 +859,8 @@ def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
 def _live_verdict(rep: dict[str, Any]) -> str:
     """yes / to rounding (another numerical stack than the bag's) / no (replay section)."""
     if rep.get("live_verdict") == "rounding":
-        return (f"to rounding ({_f(rep['live_max_rel_diff'])} relative: this machine's numpy, "
-                "scipy or BLAS is not the one that made the bag)")
+        return (f"to rounding ({_f(rep['live_max_rel_diff'])} relative: another numerical "
+                "stack or payload_id than the one that made the bag)")
     return _f(rep["equal_to_live"])
 
 

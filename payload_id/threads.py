@@ -50,4 +50,40 @@ def limit_process_blas() -> bool:
     return True
 
 
-__all__ = ["BLAS_ENV", "limit_process_blas", "single_blas_thread"]
+#: key prefix of :func:`numerical_stack` in the identifier's final diagnostics
+STACK_KEY_PREFIX = "stack."
+
+
+def numerical_stack() -> dict[str, str]:
+    """What decides an estimate's last bits besides the data and the parameters: the versions of
+    Python, numpy, scipy, the BLAS libraries loaded (numpy's and scipy's, e.g. ``"openblas
+    0.3.30, openblas 0.3.31.188.0"``, via threadpoolctl; ``"unknown"`` without it) and
+    payload_id. The identifier states it in its final diagnostics,
+    so that a replay can tell another stack's rounding from a real difference."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    import numpy
+    import scipy
+
+    blas = "unknown"
+    try:
+        from threadpoolctl import threadpool_info
+
+        libs = [i for i in threadpool_info() if i.get("user_api") == "blas"]
+        if libs:
+            # numpy's and scipy's own copies, in load order: sorted, so it is comparable
+            blas = ", ".join(sorted({f"{i.get('internal_api')} {i.get('version')}"
+                                     for i in libs}))
+    except ImportError:  # pragma: no cover - threadpoolctl is optional
+        pass
+    try:
+        own = version("payload_id")
+    except PackageNotFoundError:  # pragma: no cover - a source tree that was never installed
+        own = "unknown"
+    return {"python": platform.python_version(), "numpy": numpy.__version__,
+            "scipy": scipy.__version__, "blas": blas, "payload_id": own}
+
+
+__all__ = ["BLAS_ENV", "STACK_KEY_PREFIX", "limit_process_blas", "numerical_stack",
+           "single_blas_thread"]

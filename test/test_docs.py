@@ -97,15 +97,17 @@ def test_accuracy_doc_example_runs_each_method_it_names(tmp_path) -> None:
 def test_bags_doc_example_replays_a_bag_equal_to_its_live_estimates(tmp_path) -> None:
     """docs/bags.md's Python block on the reference bag (as ``run1``): it prints one line per
     window, writes windows.json, and the replay gives the live identifier's estimates: bit for
-    bit on the numerical stack the bag was made with, to rounding on another (numpy 1.21 / 1.26
-    / 2.5: 1.7e-7 .. 3.3e-7 relative)."""
+    bit on the numerical stack the bag was made with (its identifier states it), to rounding on
+    another."""
     (tmp_path / "run1").symlink_to(REPO / "bags" / "paper_payload_change", target_is_directory=True)
     (block,) = python_blocks(REPO / "docs" / "bags.md")
     ns, printed = run_block(block, tmp_path)
     res = ns["res"]
     assert len(res.windows) == 4 and all(w.status == "OK" for w in res.windows)
     cmp = res.compare_live()
-    assert cmp.verdict() in ("equal", "rounding"), cmp.summary()
+    assert cmp.live_stack, "the reference bag states the live identifier's numerical stack"
+    expected = "equal" if cmp.live_stack == cmp.replay_stack else "rounding"
+    assert cmp.verdict() == expected, cmp.summary()
     assert (tmp_path / "windows.json").is_file()
     lines = printed.splitlines()
     assert len([ln for ln in lines if ln.endswith(" OK ()")]) == 4, printed   # w.reasons: ()
@@ -120,7 +122,8 @@ def test_reference_bag_readme_example_replays_it() -> None:
     res = ns["res"]
     assert [round(w.stamp, 3) for w in res.windows] == [1.8, 6.8, 11.8, 16.8]
     assert [w.status for w in res.windows] == ["OK"] * 4
-    assert res.compare_live().verdict() in ("equal", "rounding")
+    cmp = res.compare_live()
+    assert cmp.verdict() == ("equal" if cmp.live_stack == cmp.replay_stack else "rounding")
 
 
 def test_reproduce_doc_api_imports() -> None:

@@ -180,6 +180,9 @@ def test_live_round_trip_replay_equals_live_estimates(live: dict) -> None:
     res = replay(bag, LIVE_IDENTIFIER, params_file=PARAMS_FILE)
     cmp = res.compare_live()
     assert cmp is not None and cmp.equal(1e-12), cmp
+    # the live identifier stated its numerical stack; this process has the same one
+    assert dict(cmp.live_stack).keys() == {"python", "numpy", "scipy", "blas", "payload_id"}
+    assert cmp.live_stack == cmp.replay_stack and not cmp.stack_differences()
     assert [w.stamp_ns for w in res.estimates] == [w["stamp_ns"] for w in windows]
     print(f"\nlive run {live['wall_s']:.1f} s wall; CLI replay {cli_s:.2f} s incl. start-up; "
           f"API replay {res.wall_s:.3f} s ({res.speed:.1f}x real time, "
@@ -649,23 +652,35 @@ def test_one_stale_message_does_not_start_a_timeline(samples: dict, tmp_path: Pa
 
 def test_live_comparison_tells_bit_equality_from_rounding_from_a_difference() -> None:
     """Bit for bit needs the live identifier's numerical stack: a replay on another numpy /
-    scipy / BLAS gives the same windows and statuses with values 1e-7 apart (1.7e-7 .. 3.3e-7 on
-    the reference bag with ROS 2 Humble's and Jazzy's stacks), which is said as such, not as
-    DIFFERENT; a value further off, or a status or window that differs, is DIFFERENT."""
-    from payload_id.bag.replay import ROUNDING_RTOL, LiveComparison
+    scipy / BLAS gives the same windows and statuses with mass and inertia ~1e-9 and the
+    covariance ~1e-7 apart (the reference bag on ROS 2 Humble's and Jazzy's stacks), which is
+    said as such, naming what differs, not as DIFFERENT; a value further off, or a status or
+    window that differs, is DIFFERENT."""
+    from payload_id.bag.replay import (COVARIANCE_ROUNDING_RTOL, ESTIMATE_ROUNDING_RTOL,
+                                       LiveComparison)
 
-    def cmp(diff: float, **kw) -> LiveComparison:
-        return LiveComparison(matched=(1_800_000_000, 6_800_000_000), replay_only=(),
-                              live_only=(), max_rel_diff=diff, live_methods=("modal",),
-                              replay_method="modal", **kw)
+    live = (("python", "3.11.7"), ("numpy", "2.4.6"), ("scipy", "1.17.1"))
+    here = (("python", "3.11.7"), ("numpy", "2.5.5"), ("scipy", "1.17.1"))
+
+    def cmp(est: float, cov: float = 0.0, **kw) -> LiveComparison:
+        return LiveComparison(**{"matched": (1_800_000_000, 6_800_000_000), "replay_only": (),
+                                 "live_only": (), "estimate_rel_diff": est,
+                                 "covariance_rel_diff": cov, "live_methods": ("modal",),
+                                 "replay_method": "modal", "live_stack": live,
+                                 "replay_stack": here, **kw})
 
     assert cmp(0.0).verdict() == "equal" and cmp(0.0).summary().endswith("EQUAL (rtol 1e-12)")
-    near = cmp(1.7e-7)
-    assert near.verdict() == "rounding" and not near.equal()
-    assert "EQUAL TO ROUNDING (rtol 1e-06, not 1e-12: bit for bit needs the numpy, scipy and " \
-        "BLAS" in near.summary(), near.summary()
-    assert cmp(1.7e-7).verdict(rtol=1e-6) == "equal"
-    for other in (cmp(2 * ROUNDING_RTOL), cmp(1.7e-7, status_mismatches=(1_800_000_000,)),
-                  LiveComparison(matched=(1_800_000_000,), replay_only=(6_800_000_000,),
-                                 live_only=(), max_rel_diff=0.0)):
+    near = cmp(1.3e-9, 3.3e-7)
+    assert near.verdict() == "rounding" and not near.equal() and near.max_rel_diff == 3.3e-7
+    assert ("EQUAL TO ROUNDING (mass and inertia within 1.3e-09, covariance within 3.3e-07; bit "
+            "for bit needs the live identifier's numerical stack: numpy 2.4.6 live, 2.5.5 here)"
+            in near.summary()), near.summary()
+    assert "this bag does not record it" in cmp(1.3e-9, live_stack=()).summary()
+    assert "it was the same" in cmp(1.3e-9, replay_stack=live).summary()
+    assert cmp(1.3e-9, 3.3e-7).verdict(rtol=1e-6) == "equal"
+    for other in (cmp(2 * ESTIMATE_ROUNDING_RTOL), cmp(0.0, 2 * COVARIANCE_ROUNDING_RTOL),
+                  cmp(1e-9, status_mismatches=(1_800_000_000,)),
+                  cmp(0.0, replay_only=(11_800_000_000,)), cmp(0.0, matched=())):
         assert other.verdict() == "different" and "DIFFERENT (rtol 1e-12)" in other.summary()
+    # a real difference on another stack still names the stack (the likelier cause first)
+    assert "numpy 2.4.6 live, 2.5.5 here" in cmp(2 * ESTIMATE_ROUNDING_RTOL).summary()

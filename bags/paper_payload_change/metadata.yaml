@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 21261166129
+    nanoseconds: 21147197728
   files:
   - duration:
-      nanoseconds: 21261166129
+      nanoseconds: 21147197728
     message_count: 60017
     path: paper_payload_change.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797247688670852279
+      nanoseconds_since_epoch: 1797277395325304215
   message_count: 60017
   relative_file_paths:
   - paper_payload_change.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797247688670852279
+    nanoseconds_since_epoch: 1797277395325304215
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 20000

@@ -70,6 +70,7 @@ from payload_id.nodes.samples import (
     StateSample,
 )
 from payload_id.ros.dds.cdr import JointStateCodec
+from payload_id.threads import STACK_KEY_PREFIX, numerical_stack
 
 __all__ = [
     "DEFAULT_PARAMS_FILE",
@@ -169,9 +170,12 @@ class LiveWindow:
     status: str = ""
 
 
-#: relative difference within which a replay on another numerical stack (numpy, scipy, BLAS) than
-#: the live identifier's still counts as the same estimates (:meth:`LiveComparison.verdict`)
-ROUNDING_RTOL = 1e-6
+#: relative differences within which a replay on another numerical stack (numpy, scipy, BLAS)
+#: than the live identifier's still gives the same estimates (:meth:`LiveComparison.verdict`):
+#: mass and inertia, and the covariance entries (a second-order quantity, further off). Measured
+#: on the reference bag: bags/README.md.
+ESTIMATE_ROUNDING_RTOL = 1e-7
+COVARIANCE_ROUNDING_RTOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -180,34 +184,59 @@ class LiveComparison:
 
     ``matched``: stamps found in both; ``replay_only`` / ``live_only``: stamps of estimates only
     one of them has; ``max_rel_diff``: largest relative difference over mass, inertia and (when
-    recorded) the covariance entries of the matched windows; ``status_mismatches``: stamps whose
-    live diagnostic status differs from the replayed one.
+    recorded) the covariance entries of the matched windows, ``estimate_rel_diff`` /
+    ``covariance_rel_diff`` its two parts; ``status_mismatches``: stamps whose live diagnostic
+    status differs from the replayed one; ``live_stack`` / ``replay_stack``: the numerical
+    stacks (:func:`payload_id.threads.numerical_stack`) of the live identifier (its final
+    diagnostics; empty for bags recorded before it stated them) and of this replay.
     """
 
     matched: tuple[int, ...]
     replay_only: tuple[int, ...]
     live_only: tuple[int, ...]
-    max_rel_diff: float
+    estimate_rel_diff: float
+    covariance_rel_diff: float = 0.0
     status_mismatches: tuple[int, ...] = ()
     #: the methods the live identifier's window diagnostics name (bags recorded since the
     #: identifier publishes it) and the replay's method
     live_methods: tuple[str, ...] = ()
     replay_method: str = ""
+    live_stack: tuple[tuple[str, str], ...] = ()
+    replay_stack: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def max_rel_diff(self) -> float:
+        return max(self.estimate_rel_diff, self.covariance_rel_diff)
+
+    def _same_windows(self) -> bool:
+        return (bool(self.matched) and not self.replay_only and not self.live_only
+                and not self.status_mismatches)
 
     def equal(self, rtol: float = 1e-12) -> bool:
         """Same windows, same statuses, values within ``rtol``."""
-        return (bool(self.matched) and not self.replay_only and not self.live_only
-                and not self.status_mismatches and self.max_rel_diff <= rtol)
+        return self._same_windows() and self.max_rel_diff <= rtol
 
     def verdict(self, rtol: float = 1e-12) -> str:
         """``"equal"`` (:meth:`equal` at ``rtol``: bit for bit at the default), ``"rounding"``
-        (the same windows and statuses, values within :data:`ROUNDING_RTOL`: what a replay on
-        another numpy, scipy or BLAS than the live identifier's gives, e.g. 1.7e-7 to 3.3e-7 on
-        the reference bag with the numerical stacks of ROS 2 Humble and Jazzy), or
-        ``"different"``."""
+        (the same windows and statuses, mass and inertia within
+        :data:`ESTIMATE_ROUNDING_RTOL`, covariance entries within
+        :data:`COVARIANCE_ROUNDING_RTOL`: what a replay on another numpy, scipy or BLAS than the
+        live identifier's gives), or ``"different"``."""
         if self.equal(rtol):
             return "equal"
-        return "rounding" if self.equal(max(rtol, ROUNDING_RTOL)) else "different"
+        if (self._same_windows() and self.estimate_rel_diff <= max(rtol, ESTIMATE_ROUNDING_RTOL)
+                and self.covariance_rel_diff <= max(rtol, COVARIANCE_ROUNDING_RTOL)):
+            return "rounding"
+        return "different"
+
+    def stack_differences(self) -> list[str]:
+        """``"numpy 2.4.6 live, 2.5.5 here"`` for each part of the numerical stack that differs
+        (empty when the live stack is unknown or the same)."""
+        if not self.live_stack:
+            return []
+        live, mine = dict(self.live_stack), dict(self.replay_stack)
+        return [f"{k} {live[k]} live, {mine.get(k, '?')} here" for k in live
+                if live[k] != mine.get(k)]
 
     def summary(self, rtol: float = 1e-12) -> str:
         head = (f"replayed vs live estimates: {len(self.matched)} window(s) matched by stamp, "
@@ -225,10 +254,18 @@ class LiveComparison:
         if verdict == "equal":
             return text + f"EQUAL (rtol {rtol:g})"
         if verdict == "rounding":
-            return text + (f"EQUAL TO ROUNDING (rtol {ROUNDING_RTOL:g}, not {rtol:g}: bit for "
-                           "bit needs the numpy, scipy and BLAS, and the payload_id, that the "
-                           "live identifier ran with)")
+            text += (f"EQUAL TO ROUNDING (mass and inertia within {self.estimate_rel_diff:.2g}, "
+                     f"covariance within {self.covariance_rel_diff:.2g}; bit for bit needs the "
+                     "live identifier's numerical stack")
+            diff = self.stack_differences()
+            if diff:
+                return text + ": " + "; ".join(diff) + ")"
+            if self.live_stack:
+                return text + ": it was the same (another CPU or build of the same versions?))"
+            return text + ": numpy, scipy, BLAS, payload_id; this bag does not record it)"
         text += f"DIFFERENT (rtol {rtol:g})"
+        if self._same_windows() and self.stack_differences():
+            text += " (" + "; ".join(self.stack_differences()) + ")"
         if self.live_methods and self.replay_method not in self.live_methods:
             live = ", ".join(self.live_methods)
             return text + (f"; the live identifier ran method {live}, this replay "
@@ -317,20 +354,22 @@ class ReplayResult:
         live = {w.stamp_ns: w for w in self.live}
         mine = {w.stamp_ns: w for w in self.estimates}
         matched = sorted(set(live) & set(mine))
-        worst = 0.0
+        worst_est = worst_cov = 0.0
         for s in matched:
             a, b = mine[s], live[s]
-            pairs = [(a.mass, b.mass), (a.inertia, b.inertia)]
+            worst_est = max(worst_est, _rel(a.mass, b.mass), _rel(a.inertia, b.inertia))
             if b.covariance is not None:
-                pairs += list(zip(a.covariance.ravel().tolist(), b.covariance))
-            for x, y in pairs:
-                worst = max(worst, _rel(x, y))
+                for x, y in zip(a.covariance.ravel().tolist(), b.covariance):
+                    worst_cov = max(worst_cov, _rel(x, y))
         status = {w.stamp_ns: w.status for w in self.windows}
         mismatch = sorted(s for s, st in self.live_status.items()
                           if s in status and status[s] != st)
+        live_stack = tuple((k.removeprefix(STACK_KEY_PREFIX), v)
+                           for k, v in self.live_final.items() if k.startswith(STACK_KEY_PREFIX))
         return LiveComparison(tuple(matched), tuple(sorted(set(mine) - set(live))),
-                              tuple(sorted(set(live) - set(mine))), worst, tuple(mismatch),
-                              tuple(sorted(self.live_methods)), self.method)
+                              tuple(sorted(set(live) - set(mine))), worst_est, worst_cov,
+                              tuple(mismatch), tuple(sorted(self.live_methods)), self.method,
+                              live_stack, tuple(numerical_stack().items()))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN/inf -> None)."""
@@ -356,8 +395,10 @@ class ReplayResult:
                 "replay_only_stamps_ns": list(cmp.replay_only),
                 "live_only_stamps_ns": list(cmp.live_only),
                 "status_mismatch_stamps_ns": list(cmp.status_mismatches),
-                "max_rel_diff": cmp.max_rel_diff, "equal": cmp.equal(),
-                "verdict": cmp.verdict()},
+                "max_rel_diff": cmp.max_rel_diff, "estimate_rel_diff": cmp.estimate_rel_diff,
+                "covariance_rel_diff": cmp.covariance_rel_diff, "equal": cmp.equal(),
+                "verdict": cmp.verdict(), "live_stack": dict(cmp.live_stack),
+                "replay_stack": dict(cmp.replay_stack)},
             "read": {"complete": rep.complete, "messages": rep.messages,
                      "salvaged_messages": rep.salvaged_messages,
                      "lost_messages": rep.lost_messages, "lost_bytes": rep.lost_bytes,

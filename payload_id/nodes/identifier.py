@@ -29,7 +29,9 @@ not ERROR (an ERROR estimate has no meaningful values), and for WARN only with `
 (default true); ``payload/eigenvalues`` whenever modes
 were identified. Results are stamped with the window's last sample (window end). A rejected
 message publishes an ERROR diagnostic with the reason (the first one, then at most one per
-``hop`` seconds of message time); :meth:`IdentifierNode.flush` publishes the final counters.
+``hop`` seconds of message time); :meth:`IdentifierNode.flush` publishes the final counters,
+with the numerical stack the estimates were computed on (``stack.python``, ``stack.numpy``,
+``stack.scipy``, ``stack.blas``, ``stack.payload_id``).
 
 ``background`` (default true): ``identify`` runs in one worker thread so that a slow window does
 not stall the reception (the measurement readers keep only 1000 samples); its results go out
@@ -68,6 +70,7 @@ from payload_id.nodes.alignment import (
     finite,
 )
 from payload_id.nodes.params import ParameterError, ParameterSpec, resolve
+from payload_id.threads import STACK_KEY_PREFIX, numerical_stack
 from payload_id.nodes.samples import (
     TOPIC_COVARIANCE,
     TOPIC_DIAGNOSTICS,
@@ -311,6 +314,8 @@ class IdentifierNode:
         values = [("final", "true")] + self._counter_values()
         if self.last_estimate is not None:
             values += self._estimate_values(self.last_estimate)
+        # the versions behind the estimates' last bits: a replay tells rounding from a change
+        values += [(f"{STACK_KEY_PREFIX}{k}", v) for k, v in numerical_stack().items()]
         self._out.append(Publication(TOPIC_DIAGNOSTICS, self._diag(stamp, level, msg, values)))
         out, self._out = self._out, []
         return out
