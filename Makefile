@@ -39,7 +39,8 @@ test-jazzy:
 test-newest:
 	$(MAKE) test-stack STACK=newest STACK_PYTHON=$(NEWEST_PYTHON)
 test-stack:
-	$(STACK_PYTHON) -m venv .venv-$(STACK)
+	$(if $(filter humble jazzy newest,$(STACK)),,$(error STACK must be humble, jazzy or newest))
+	$(STACK_PYTHON) -m venv --clear .venv-$(STACK)
 	.venv-$(STACK)/bin/python -m pip install --quiet --upgrade pip
 	.venv-$(STACK)/bin/python -m pip install --quiet -c .ci/$(STACK)-constraints.txt -e '.[dds,bag,plot,test]'
 	.venv-$(STACK)/bin/python -m pytest -q test
@@ -49,4 +50,4 @@ bench: $(STAMP)
 	$(PY) -m payload_id.cli bench
 
 clean:
-	rm -rf $(VENV) .venv-humble .venv-jazzy .venv-newest build install log *.egg-info
+	rm -rf $(VENV) .venv-* build install log *.egg-info

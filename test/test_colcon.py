@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from processes import random_domain
+from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.ros.processes import NodePair, node_env, run_node_pair
 
 REPO = Path(__file__).resolve().parent.parent
@@ -33,28 +34,28 @@ IGNORED = shutil.ignore_patterns(".git", ".venv*", "build", "install", "log", "*
                                  "__pycache__", ".pytest_cache")
 
 
-def _colcon() -> str:
-    found = Path(sys.executable).with_name("colcon")
-    if found.exists():
-        return str(found)
-    which = shutil.which("colcon")
-    if which is None:
-        pytest.fail("colcon is not installed beside this Python: pip install -e '.[test]' "
-                    "(colcon-core and colcon-ros)")
-    return which
+#: variables of this test's own environment that would point colcon or the built package at
+#: something else than the fresh workspace
+FOREIGN = ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "CMAKE_PREFIX_PATH")
+
+
+def _clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in FOREIGN}
+    env.update(extra)
+    return env
 
 
 def _build(workspace: Path, *options: str) -> Path:
-    """A workspace with a copy of this repository in src/, built with ``colcon build``;
-    returns its install directory."""
+    """A workspace with a copy of this repository in src/, built with ``colcon build`` run by
+    this Python (so the executables' shebang is the stack under test) with no user defaults
+    (``COLCON_HOME`` in the workspace); returns its install directory."""
     shutil.copytree(REPO, workspace / "src" / PACKAGE, ignore=IGNORED)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH",
-                                                           "COLCON_PREFIX_PATH")}
-    done = subprocess.run([_colcon(), "--log-base", str(workspace / "log"), "build",
-                           "--base-paths", str(workspace / "src"),
+    done = subprocess.run([sys.executable, "-m", "colcon", "--log-base", str(workspace / "log"),
+                           "build", "--base-paths", str(workspace / "src"),
                            "--build-base", str(workspace / "build"),
                            "--install-base", str(workspace / "install"), *options],
-                          cwd=workspace, env=env, capture_output=True, text=True, timeout=300)
+                          cwd=workspace, env=_clean_env(COLCON_HOME=str(workspace / ".colcon")),
+                          capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert f"Finished <<< {PACKAGE}" in done.stdout, done.stdout[-3000:]
     return workspace / "install"
@@ -63,9 +64,7 @@ def _build(workspace: Path, *options: str) -> Path:
 def _sourced_env(install: Path) -> dict[str, str]:
     """The environment after ``. install/setup.sh`` (a shell started without this test's
     PYTHONPATH, AMENT_PREFIX_PATH or COLCON_PREFIX_PATH)."""
-    base = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH",
-                                                            "COLCON_PREFIX_PATH")}
-    out = subprocess.run(["sh", "-c", f'. "{install / "setup.sh"}" && env -0'], env=base,
+    out = subprocess.run(["sh", "-c", f'. "{install / "setup.sh"}" && env -0'], env=_clean_env(),
                          capture_output=True, timeout=60, check=True).stdout
     env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
     return env
@@ -79,6 +78,16 @@ def _package_prefix(env: dict[str, str]) -> Path:
         if prefix and marker.is_file():
             return Path(prefix)
     pytest.fail(f"{PACKAGE} is in no prefix of AMENT_PREFIX_PATH={env.get('AMENT_PREFIX_PATH')!r}")
+
+
+def _executable(prefix: Path, name: str) -> Path:
+    """What ``ros2 run payload_id NAME`` executes: ros2pkg's get_executable_paths walks
+    ``<prefix>/lib/<package>`` recursively for executable files and ros2run takes the one whose
+    name matches (two of one name are an error there)."""
+    found = [Path(root) / f for root, _, files in os.walk(prefix / "lib" / PACKAGE)
+             for f in files if f == name and os.access(Path(root) / f, os.X_OK)]
+    assert len(found) == 1, f"ros2 run would find {len(found)} executables named {name}: {found}"
+    return found[0]
 
 
 def _python(env: dict[str, str], code: str, cwd: Path) -> str:
@@ -101,21 +110,20 @@ def test_colcon_build_installs_what_ros2_run_and_ros2_launch_look_up(tmp_path) -
     assert sorted(p.name for p in (share / "msg_configs").iterdir()) == \
         sorted(p.name for p in (REPO / "msg_configs").glob("*.yaml"))
     for name in EXECUTABLES:
-        exe = prefix / "lib" / PACKAGE / name
-        assert exe.is_file() and os.access(exe, os.X_OK), f"no executable {exe}"
+        assert _executable(prefix, name).parent == prefix / "lib" / PACKAGE
 
     # the install space, not this source tree, is what the executables import, and the
     # params files come from its share directory (a cwd outside the repository)
     where = _python(env, "import payload_id.ros.executables as e, payload_id.config as c; "
-                         "print(e.__file__); print(c.find_msg_config('paper_full_states.yaml'))",
+                         f"print(e.__file__); print(c.find_msg_config('{DEFAULT_MSG_CONFIG}'))",
                     tmp_path)
     module, params = where.splitlines()
     assert Path(module).is_relative_to(prefix / "lib"), module
-    assert Path(params) == share / "msg_configs" / "paper_full_states.yaml"
+    assert Path(params) == share / "msg_configs" / DEFAULT_MSG_CONFIG
 
     # every executable answers --help as `ros2 run payload_id <name> --help` runs it
     for name in EXECUTABLES:
-        done = subprocess.run([str(prefix / "lib" / PACKAGE / name), "--help"], env=env,
+        done = subprocess.run([str(_executable(prefix, name)), "--help"], env=env,
                               cwd=tmp_path, capture_output=True, text=True, timeout=120)
         assert done.returncode == 0 and "usage:" in done.stdout, (name, done.stderr[-2000:])
 
@@ -131,8 +139,7 @@ def test_installed_simulator_and_identifier_identify_the_payload(tmp_path) -> No
     prefix = _package_prefix(sourced)
     domain = random_domain(100, 200)
     env = node_env(domain, extra={k: sourced[k] for k in ("PYTHONPATH", "AMENT_PREFIX_PATH")})
-    programs = {role: [str(prefix / "lib" / PACKAGE / role)] for role in ("identifier",
-                                                                          "simulator")}
+    programs = {role: [str(_executable(prefix, role))] for role in ("identifier", "simulator")}
     pair = run_node_pair(
         NodePair(), domain=domain, env=env, params_file=prefix / "share" / PACKAGE / "msg_configs" / "paper_full_states.yaml",
         identifier_args=["-p", "identification.method:=modal"],
@@ -142,6 +149,8 @@ def test_installed_simulator_and_identifier_identify_the_payload(tmp_path) -> No
         run_limit_s=90.0, cwd=tmp_path, programs=programs, wait_for_stepping_s=60.0)
     logs = (tmp_path / "identifier.log").read_text()[-2000:] + \
         (tmp_path / "simulator.log").read_text()[-2000:]
+    assert pair.identifier.args[0] == programs["identifier"][0]       # the installed file ran
+    assert pair.simulator.args[0] == programs["simulator"][0]
     assert pair.simulator_rc == 0 and pair.identifier_rc == 0, logs
     finals = pair.finals()
     assert finals and finals[-1]["paired"] == "4000", (finals, logs)   # every sample, paired
@@ -163,6 +172,11 @@ def test_symlink_install_runs_this_source_tree(tmp_path) -> None:
     module = _python(env, "import payload_id; print(payload_id.__file__)", tmp_path)
     assert Path(module).resolve().is_relative_to((tmp_path / "ws").resolve()), module
     assert not Path(module).resolve().is_relative_to(REPO), module
-    done = subprocess.run([str(prefix / "lib" / PACKAGE / "identifier"), "--help"], env=env,
+    # an edit of the workspace's source is what the next run imports
+    source = tmp_path / "ws" / "src" / PACKAGE / "payload_id" / "__init__.py"
+    source.write_text(source.read_text() + "\nEDITED_IN_THE_WORKSPACE = True\n")
+    assert _python(env, "import payload_id; print(payload_id.EDITED_IN_THE_WORKSPACE)",
+                   tmp_path) == "True"
+    done = subprocess.run([str(_executable(prefix, "identifier")), "--help"], env=env,
                           cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and "usage:" in done.stdout, done.stderr[-2000:]

@@ -50,14 +50,27 @@ def run_block(code: str, cwd: Path, namespace: dict | None = None) -> tuple[dict
     return ns, out.getvalue()
 
 
+#: the hand-written documentation: every Markdown file of the repository but generated reports
+SKIPPED_DIRS = ("build", "install", "log", "results", "reproduce", "test")  # and dot dirs
+
+
+def _hand_written_docs() -> list[str]:
+    found = []
+    for root, dirs, files in os.walk(REPO):
+        dirs[:] = [d for d in dirs if not d.startswith(".") and d not in SKIPPED_DIRS]
+        found += [str(Path(root, f).relative_to(REPO)) for f in files if f.endswith(".md")]
+    return sorted(found)
+
+
+DOCS = _hand_written_docs()
+
+
 def test_every_documented_python_example_is_covered_here() -> None:
-    # a new ```python block in one of these files needs its own test below
-    counts = {name: len(python_blocks(REPO / name)) for name in
-              ("README.md", "docs/accuracy.md", "docs/bags.md", "docs/reproduce.md",
-               "docs/ros2.md", "docs/sensitivity.md", "bags/README.md", "benchmarks/README.md")}
-    assert counts == {"README.md": 1, "docs/accuracy.md": 1, "docs/bags.md": 1,
-                      "docs/reproduce.md": 1, "docs/ros2.md": 0, "docs/sensitivity.md": 0,
-                      "bags/README.md": 1, "benchmarks/README.md": 0}
+    # a new ```python block in the docs (or a new Markdown file with one) needs a test below
+    counts = {name: n for name in DOCS if (n := len(python_blocks(REPO / name)))}
+    assert counts == {"README.md": 1, "bags/README.md": 1, "docs/accuracy.md": 1,
+                      "docs/bags.md": 1, "docs/reproduce.md": 1}, counts
+    assert {"README.md", "benchmarks/README.md", "docs/ros2.md"} <= set(DOCS), DOCS
 
 
 def test_readme_example_identifies_the_papers_payload(tmp_path) -> None:
@@ -132,10 +145,6 @@ def test_reproduce_doc_api_imports() -> None:
     exec(compile(block, "<docs/reproduce.md>", "exec"), ns)
     for name in ("paper_metrics", "run_monte_carlo", "reproduce", "identify_baseline", "TUNED"):
         assert name in ns
-
-
-DOCS = ("README.md", "docs/accuracy.md", "docs/bags.md", "docs/reproduce.md", "docs/ros2.md",
-        "docs/sensitivity.md", "bags/README.md", "benchmarks/README.md")
 
 
 def documented_commands() -> list[tuple[str, list[str]]]:

@@ -199,6 +199,10 @@ def run_node_pair(pair: NodePair, *, domain: int, env: Mapping[str, str],
     from payload_id.ros.dds.runtime import DdsRuntime
     from payload_id.ros.runtime import SIMULATION_STARTS
 
+    unknown = set(programs or {}) - {"identifier", "simulator"}
+    if unknown:
+        raise ValueError(f"programs: no such role {sorted(unknown)} (identifier, simulator)")
+
     def start(role: str, args: Sequence[str], log: Path) -> subprocess.Popen:
         return start_node(role, log, params_file, args, env=env, cwd=cwd,
                           program=(programs or {}).get(role))
