@@ -70,7 +70,6 @@ from payload_id.nodes.alignment import (
     finite,
 )
 from payload_id.nodes.params import ParameterError, ParameterSpec, resolve
-from payload_id.threads import STACK_KEY_PREFIX, numerical_stack
 from payload_id.nodes.samples import (
     TOPIC_COVARIANCE,
     TOPIC_DIAGNOSTICS,
@@ -84,6 +83,7 @@ from payload_id.nodes.samples import (
     Publication,
     StateSample,
 )
+from payload_id.threads import STACK_KEY_PREFIX, numerical_stack
 
 TRIGGERS = ("burst_end", "hop")
 LEVELS = {OK: 0, WARN: 1, ERROR: 2}
