@@ -58,8 +58,8 @@ def numerical_stack() -> dict[str, str]:
     """What decides an estimate's last bits besides the data and the parameters: the versions of
     Python, numpy, scipy, the BLAS libraries loaded (numpy's and scipy's, e.g. ``"openblas
     0.3.30, openblas 0.3.31.188.0"``, via threadpoolctl; ``"unknown"`` without it) and
-    payload_id. The identifier states it in its final diagnostics,
-    so that a replay can tell another stack's rounding from a real difference."""
+    payload_id. The identifier states it in its final diagnostics, so that a replay can tell
+    another stack's rounding from a real difference."""
     import platform
     from importlib.metadata import PackageNotFoundError, version
 

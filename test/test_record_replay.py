@@ -682,5 +682,5 @@ def test_live_comparison_tells_bit_equality_from_rounding_from_a_difference() ->
                   cmp(1e-9, status_mismatches=(1_800_000_000,)),
                   cmp(0.0, replay_only=(11_800_000_000,)), cmp(0.0, matched=())):
         assert other.verdict() == "different" and "DIFFERENT (rtol 1e-12)" in other.summary()
-    # a real difference on another stack still names the stack (the likelier cause first)
+    # a real difference on another stack names the stack too
     assert "numpy 2.4.6 live, 2.5.5 here" in cmp(2 * ESTIMATE_ROUNDING_RTOL).summary()
