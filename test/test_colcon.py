@@ -45,19 +45,27 @@ def _clean_env(**extra: str) -> dict[str, str]:
     return env
 
 
-def _build(workspace: Path, *options: str) -> Path:
-    """A workspace with a copy of this repository in src/, built with ``colcon build`` run by
-    this Python (so the executables' shebang is the stack under test) with no user defaults
-    (``COLCON_HOME`` in the workspace); returns its install directory."""
-    shutil.copytree(REPO, workspace / "src" / PACKAGE, ignore=IGNORED)
+def _colcon(workspace: Path, verb: str, *options: str) -> str:
+    """``colcon VERB`` in ``workspace`` run by this Python (so the executables' shebang is the
+    stack under test), with no user defaults (``COLCON_HOME`` in the workspace) and none of this
+    pytest run's own variables; returns its output."""
+    env = {k: v for k, v in _clean_env(COLCON_HOME=str(workspace / ".colcon")).items()
+           if not k.startswith("PYTEST_")}
     done = subprocess.run([sys.executable, "-m", "colcon", "--log-base", str(workspace / "log"),
-                           "build", "--base-paths", str(workspace / "src"),
+                           verb, "--base-paths", str(workspace / "src"),
                            "--build-base", str(workspace / "build"),
                            "--install-base", str(workspace / "install"), *options],
-                          cwd=workspace, env=_clean_env(COLCON_HOME=str(workspace / ".colcon")),
-                          capture_output=True, text=True, timeout=300)
+                          cwd=workspace, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert f"Finished <<< {PACKAGE}" in done.stdout, done.stdout[-3000:]
+    return done.stdout
+
+
+def _build(workspace: Path, *options: str) -> Path:
+    """A workspace with a copy of this repository in src/, built with ``colcon build``;
+    returns its install directory."""
+    shutil.copytree(REPO, workspace / "src" / PACKAGE, ignore=IGNORED)
+    _colcon(workspace, "build", *options)
     return workspace / "install"
 
 
@@ -126,6 +134,13 @@ def test_colcon_build_installs_what_ros2_run_and_ros2_launch_look_up(tmp_path) -
         done = subprocess.run([str(_executable(prefix, name)), "--help"], env=env,
                               cwd=tmp_path, capture_output=True, text=True, timeout=120)
         assert done.returncode == 0 and "usage:" in done.stdout, (name, done.stderr[-2000:])
+
+    # `colcon test` finds and runs the package's tests (one of them here; the whole suite is
+    # what the rest of this run is)
+    out = _colcon(tmp_path / "ws", "test", "--pytest-args", "-k",
+                  "test_science_core_imports_no_ros_dds_or_bag_code")
+    assert "1 passed" in out, out[-3000:]
+    assert (tmp_path / "ws" / "build" / PACKAGE / "pytest.xml").is_file()
 
 
 def test_installed_simulator_and_identifier_identify_the_payload(tmp_path) -> None:
