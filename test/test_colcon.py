@@ -21,11 +21,10 @@ from pathlib import Path
 
 import pytest
 
-from processes import random_domain
+from processes import ROOT as REPO, random_domain
 from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.ros.processes import NodePair, node_env, run_node_pair
 
-REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "payload_id"
 #: the console scripts of setup.py, which ros2 run finds in <prefix>/lib/payload_id
 EXECUTABLES = ("simulator", "identifier", "payload-id")

@@ -13,7 +13,7 @@ import os
 import re
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+from processes import ROOT as REPO
 
 
 def fenced_blocks(path: Path) -> list[tuple[str, str]]:
