@@ -39,6 +39,19 @@ PARAMS_STRAIN = ROOT / "msg_configs" / "paper_strain_gauges.yaml"
 #: longest wait [s] for a process to exit after a signal
 EXIT_TIMEOUT_S = 15.0
 CLI = (sys.executable, "-m", "payload_id.cli")
+#: what colcon writes beside the sources (a workspace-in-the-repository build)
+COLCON_DIRS = ("build", "install", "log")
+
+
+def repository_files(suffix: str, skip: Iterable[str] = ()) -> list[Path]:
+    """Every file of the repository ending in ``suffix``, sorted, outside dot directories,
+    :data:`COLCON_DIRS` and the directories named in ``skip``."""
+    skipped = set(COLCON_DIRS) | set(skip)
+    found = []
+    for root, dirs, files in os.walk(ROOT):
+        dirs[:] = [d for d in dirs if not d.startswith(".") and d not in skipped]
+        found += [Path(root, f) for f in files if f.endswith(suffix)]
+    return sorted(found)
 
 
 def random_domain(lo: int = 100, hi: int = 200) -> int:

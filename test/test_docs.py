@@ -13,7 +13,7 @@ import os
 import re
 from pathlib import Path
 
-from processes import ROOT as REPO
+from processes import ROOT as REPO, repository_files
 
 
 def fenced_blocks(path: Path) -> list[tuple[str, str]]:
@@ -51,18 +51,8 @@ def run_block(code: str, cwd: Path, namespace: dict | None = None) -> tuple[dict
 
 
 #: the hand-written documentation: every Markdown file of the repository but generated reports
-SKIPPED_DIRS = ("build", "install", "log", "results", "reproduce", "test")  # and dot dirs
-
-
-def _hand_written_docs() -> list[str]:
-    found = []
-    for root, dirs, files in os.walk(REPO):
-        dirs[:] = [d for d in dirs if not d.startswith(".") and d not in SKIPPED_DIRS]
-        found += [str(Path(root, f).relative_to(REPO)) for f in files if f.endswith(".md")]
-    return sorted(found)
-
-
-DOCS = _hand_written_docs()
+DOCS = [str(p.relative_to(REPO))
+        for p in repository_files(".md", skip=("results", "reproduce", "test"))]
 
 
 def test_every_documented_python_example_is_covered_here() -> None:

@@ -6,7 +6,8 @@ import ast
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from processes import ROOT, repository_files
+
 SCIENCE = ("model", "simulation", "identification", "evaluation")
 #: modules the science core must not import (transport, ROS, bags)
 FORBIDDEN = ("rclpy", "cyclonedds", "rosbags", "mcap", "launch", "launch_ros",
@@ -35,10 +36,7 @@ def test_science_core_imports_no_ros_dds_or_bag_code():
 
 def test_sources_are_python_3_10_syntax():
     bad = []
-    for path in sorted(ROOT.glob("**/*.py")):
-        if any(part.startswith(".") or part in ("build", "install", "log") for part in
-               path.relative_to(ROOT).parts):
-            continue
+    for path in repository_files(".py"):
         try:
             ast.parse(path.read_text(), str(path), feature_version=(3, 10))
         except SyntaxError as exc:
