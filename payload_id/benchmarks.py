@@ -58,6 +58,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from payload_id.arguments import nonnegative_int, positive_int
 from payload_id.ros.processes import NodePair, cpu_seconds, node_env, run_node_pair, simulator_stop
 from payload_id.ros.runtime import SIMULATION_STARTS
 
@@ -2070,8 +2071,8 @@ def register(subparsers) -> None:
                    help="directory for bench.md and bench.json (default benchmarks/results; "
                         "with --quick benchmarks/results/quick, so that a quick run never "
                         "replaces the committed full report)")
-    b.add_argument("--repeats", type=int, default=None, help="timed calls per point")
-    b.add_argument("--blas-threads", type=int, default=1,
+    b.add_argument("--repeats", type=positive_int, default=None, help="timed calls per point")
+    b.add_argument("--blas-threads", type=nonnegative_int, default=1,
                    help="BLAS threads (threadpoolctl in this process, OPENBLAS_NUM_THREADS for "
                         "the node processes); 0 = leave as found (default 1)")
     b.add_argument("--skip", action="append",

@@ -18,7 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from payload_id.arguments import nonnegative_float, nonnegative_int, positive_float, positive_int
 from payload_id.outputs import output_problem
+
+#: length [s] of a simulated record when neither --duration nor the params file gives one
+DEFAULT_RECORD_S = 1.8
 
 
 # --- data files ------------------------------------------------------------------------------
@@ -50,6 +54,12 @@ def _read_data(path: Path) -> dict[str, np.ndarray]:
                 header = [h.strip() for h in next(reader)]
             except StopIteration:
                 raise DataFileError(f"{path} is empty") from None
+            seen: dict[str, int] = {}
+            for col, h in enumerate(header, start=1):
+                if h in seen:
+                    raise DataFileError(f"{path}:1: column {h!r} appears twice (columns "
+                                        f"{seen[h]} and {col})")
+                seen[h] = col
             rows = []
             for lineno, row in enumerate(reader, start=2):
                 if len(row) != len(header):
@@ -67,6 +77,28 @@ def _read_data(path: Path) -> dict[str, np.ndarray]:
         if key not in data:
             raise DataFileError(f"{path} has no '{key}' column (has {sorted(data)})")
     return data
+
+
+#: relative difference of the record's median time step from 1 / sample_rate that is an error
+SAMPLE_RATE_RTOL = 1e-3
+
+
+def check_sample_rate(path: str | Path, t: np.ndarray, rate: float, source: str) -> None:
+    """Raise :class:`DataFileError` when the median step of the time column ``t`` [s] is not
+    1 / ``rate`` (to :data:`SAMPLE_RATE_RTOL`): a time column in other units (ms), or a record
+    made at another rate than the parameters say. Uneven steps are left to the
+    identification's own check, which says where they are."""
+    steps = np.diff(np.asarray(t, dtype=float))
+    if steps.size == 0 or not np.all(np.isfinite(steps)):
+        return  # too short or not finite: the identification says so, with the details
+    step = float(np.median(steps))
+    if abs(step * rate - 1.0) > SAMPLE_RATE_RTOL:
+        seen = f"{1.0 / step:.6g} Hz" if step > 0 else "not increasing"
+        raise DataFileError(
+            f"{path}: the time column t steps by {step:.6g} s ({seen}), but {source} is "
+            f"{rate:g} Hz, a step of {1.0 / rate:.6g} s; t must be in seconds (if the record "
+            f"is right, give --sample-rate {1.0 / step:.6g})" if step > 0 else
+            f"{path}: the time column t is {seen} (median step {step:.6g} s)")
 
 
 def save_data(path: str | Path, t: np.ndarray, tau: np.ndarray, channels: dict[str, np.ndarray]) -> None:
@@ -104,7 +136,7 @@ def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
 
 # --- commands ----------------------------------------------------------------------------------
 def cmd_identify(args: argparse.Namespace) -> int:
-    from payload_id.config import ConfigError, load_identifier_config
+    from payload_id.config import ConfigError, load_identifier_config, load_sample_rate
     from payload_id.identification import IdentificationError, Window, identify
     from payload_id.nodes.params import ParameterError
 
@@ -115,11 +147,15 @@ def cmd_identify(args: argparse.Namespace) -> int:
         return 2
     try:
         cfg = load_identifier_config(args.params_file, overrides=overrides)
+        rate = args.sample_rate or load_sample_rate(args.params_file)
     except (ConfigError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
         data = load_data(args.data)
+        check_sample_rate(args.data, data["t"], rate,
+                          "--sample-rate" if args.sample_rate else
+                          f"sample_rate of {args.params_file}")
     except DataFileError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -142,36 +178,56 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from payload_id.config import find_msg_config, load_params_file, plant_from_params
-    from payload_id.config import PLANT_PARAMETERS, PAYLOAD_PARAMETERS, SENSOR_PARAMETERS
-    from payload_id.config import ConfigError, sensors_from_params
-    from payload_id.model import ManipulatorModel
+    """The params file's simulator (the ``simulator`` node's parameters: plant, sensors,
+    payload, excitation, sample_rate, noise_level, seed, linear, duration) into one record; the
+    options override. Refuses what one record cannot hold (a payload change) instead of
+    dropping it."""
+    from payload_id.config import ConfigError, find_msg_config, load_params_file
     from payload_id.nodes.params import ParameterError, resolve
-    from payload_id.simulation import PaperBurst, add_noise, simulate
+    from payload_id.nodes.simulator import SimulatorNode, excitation_from_params
+    from payload_id.config import plant_from_params, sensors_from_params
+    from payload_id.model import ManipulatorModel
+    from payload_id.simulation import add_noise, simulate
 
     problem = output_problem(args.out, (".npz", ".csv"))
+    if not problem and Path(args.out).exists() and not args.force:
+        problem = f"{args.out} exists (use --force to replace it)"
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     try:
         raw = load_params_file(find_msg_config(args.params_file), "simulator")
-        specs = PLANT_PARAMETERS + PAYLOAD_PARAMETERS + SENSOR_PARAMETERS
-        params = resolve(specs, {k: v for k, v in raw.items() if k in {s.name for s in specs}})
+        overrides = {"payload.mass": args.mass, "payload.inertia": args.inertia,
+                     "noise_level": args.noise, "seed": args.seed,
+                     "sample_rate": None if args.dt is None else 1.0 / args.dt}
+        raw.update({k: v for k, v in overrides.items() if v is not None})
+        params = resolve(SimulatorNode.PARAMETERS, raw)
+        if params["payload.change_time"] >= 0:
+            raise ParameterError("payload.change_time", f"{params['payload.change_time']:g} s: "
+                                 "a record holds one payload; a payload change needs the "
+                                 "simulator node (payload-id demo, payload-id record)")
         plant = plant_from_params(params)
-        if args.mass is not None or args.inertia is not None:
-            plant = plant.with_payload(
-                args.mass if args.mass is not None else plant.payload_mass,
-                args.inertia if args.inertia is not None else plant.payload_inertia)
         sensors = sensors_from_params(params, plant)
+        excitation = excitation_from_params(params)
     except (ConfigError, ParameterError, ValueError) as exc:  # incl. range and sensor errors
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    r = simulate(ManipulatorModel(plant), sensors, PaperBurst(), args.duration, args.dt,
-                 linear=not args.nonlinear)
-    y, _ = add_noise(r.y, args.noise, args.seed)
+    # linear unless asked otherwise: the identification's model (the node defaults to Eq. 9)
+    linear = not args.nonlinear and (args.linear or "linear" not in raw or params["linear"])
+    duration = args.duration or params["duration"] or DEFAULT_RECORD_S
+    dt = 1.0 / params["sample_rate"]
+    try:
+        r = simulate(ManipulatorModel(plant), sensors, excitation, duration, dt, linear=linear)
+    except ValueError as exc:  # a duration shorter than one sample
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    y, _ = add_noise(r.y, params["noise_level"], params["seed"])
     save_data(args.out, r.t, r.tau, {n: y[i] for i, n in enumerate(sensors.names)})
-    print(f"wrote {args.out}: {r.t.size} samples of {list(sensors.names)}; payload "
-          f"{plant.payload_mass} kg, {plant.payload_inertia} kg m^2; noise {args.noise}")
+    print(f"wrote {args.out}: {r.t.size} samples at {params['sample_rate']:g} Hz of "
+          f"{list(sensors.names)}; payload {plant.payload_mass} kg, {plant.payload_inertia} "
+          f"kg m^2; {params['excitation.kind']} excitation; "
+          f"{'linear' if linear else 'nonlinear'} plant; noise {params['noise_level']:g}, "
+          f"seed {params['seed']}")
     return 0
 
 
@@ -220,6 +276,10 @@ def _markdown_sensitivity(rows: list[dict]) -> str:
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     from payload_id.identification.pipeline import METHODS
 
+    problem = output_problem(args.markdown)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     methods = tuple(args.method) if args.method else METHODS
     rows = sensitivity_table(seeds=args.seeds, methods=methods)
     text = _markdown_sensitivity(rows)
@@ -259,46 +319,77 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from payload_id.config import DEFAULT_MSG_CONFIG
+    from payload_id.identification.pipeline import METHODS
 
     p = argparse.ArgumentParser(prog="payload-id", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo-inprocess", help="the paper scenario identified in one process")
-    d.add_argument("--noise", type=float, default=1e-4, help="noise fraction for the noisy case")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--noise", type=nonnegative_float, default=1e-4,
+                   help="noise SD as a fraction of each channel's RMS for the noisy case (1e-4)")
+    d.add_argument("--seed", type=nonnegative_int, default=0, help="noise seed (0)")
     d.set_defaults(func=cmd_demo)
 
-    i = sub.add_parser("identify", help="identify the payload from a .npz/.csv record")
-    i.add_argument("data")
-    i.add_argument("--params-file", default=DEFAULT_MSG_CONFIG)
-    i.add_argument("--method", default=None)
+    i = sub.add_parser("identify", help="identify the payload from a .npz/.csv record",
+                       description="Identify the payload from one record: columns t [s], tau "
+                       "[N m] and one per output channel of the params file's sensors. Exit "
+                       "status 0 for OK or WARN, 1 for ERROR, 2 for an input that cannot be "
+                       "used.")
+    i.add_argument("data", help=".npz or .csv record (payload-id simulate writes one)")
+    i.add_argument("--params-file", default=DEFAULT_MSG_CONFIG,
+                   help=f"plant, sensors and identifier parameters (default {DEFAULT_MSG_CONFIG})")
+    i.add_argument("--method", default=None, choices=METHODS,
+                   help="identification method (default: the params file's, paper)")
+    i.add_argument("--sample-rate", type=positive_float, default=None, metavar="HZ",
+                   help="the record's sample rate [Hz] (default: the params file's sample_rate); "
+                        "the time column must step by 1 / HZ seconds")
     i.add_argument("--json", default=None, help="write the estimate as JSON")
     i.add_argument("--absolute-theta", action="store_true",
                    help="the theta column is absolute (subtract the working point)")
     i.set_defaults(func=cmd_identify)
 
-    s = sub.add_parser("simulate", help="simulate the paper scenario into a .npz/.csv record")
-    s.add_argument("out")
-    s.add_argument("--params-file", default=DEFAULT_MSG_CONFIG)
-    s.add_argument("--duration", type=float, default=1.8)
-    s.add_argument("--dt", type=float, default=1e-3)
-    s.add_argument("--noise", type=float, default=0.0)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--mass", type=float, default=None)
-    s.add_argument("--inertia", type=float, default=None)
-    s.add_argument("--nonlinear", action="store_true")
+    s = sub.add_parser("simulate", help="simulate the paper scenario into a .npz/.csv record",
+                       description="Simulate the plant, sensors, payload, excitation, sample "
+                       "rate, noise level and seed of the params file's simulator parameters "
+                       "into a record; each option below overrides its parameter. One payload "
+                       "per record (a payload change needs the simulator node).")
+    s.add_argument("out", help=".npz or .csv file to create")
+    s.add_argument("--params-file", default=DEFAULT_MSG_CONFIG,
+                   help=f"simulator parameters (default {DEFAULT_MSG_CONFIG})")
+    s.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                   help="record length [s] (default: the params file's duration if > 0, else "
+                        f"{DEFAULT_RECORD_S})")
+    s.add_argument("--dt", type=positive_float, default=None, metavar="S",
+                   help="sample time [s] (default: 1 / sample_rate, 0.001)")
+    s.add_argument("--noise", type=nonnegative_float, default=None,
+                   help="noise SD as a fraction of each channel's RMS over the record "
+                        "(default: noise_level, 0)")
+    s.add_argument("--seed", type=nonnegative_int, default=None,
+                   help="seed of the noise and the PRBS (default: seed, 0)")
+    s.add_argument("--mass", type=positive_float, default=None,
+                   help="payload mass [kg] (default: payload.mass, 100)")
+    s.add_argument("--inertia", type=positive_float, default=None,
+                   help="payload inertia [kg m^2] (default: payload.inertia, 200)")
+    plant = s.add_mutually_exclusive_group()
+    plant.add_argument("--nonlinear", action="store_true",
+                       help="the nonlinear plant (Eq. 9)")
+    plant.add_argument("--linear", action="store_true",
+                       help="the linearized plant (Eq. 12; the default unless the params file "
+                            "sets linear: false)")
+    s.add_argument("--force", action="store_true", help="replace OUT if it exists")
     s.set_defaults(func=cmd_simulate)
 
     n = sub.add_parser("sensitivity", help="table of the chain's error against noise level")
-    n.add_argument("--seeds", type=int, default=10)
-    n.add_argument("--method", action="append")
-    n.add_argument("--markdown", default=None)
+    n.add_argument("--seeds", type=positive_int, default=10, help="noisy runs per level (10)")
+    n.add_argument("--method", action="append", choices=METHODS,
+                   help="method (repeatable; default all)")
+    n.add_argument("--markdown", default=None, help="also write the table to this file")
     n.set_defaults(func=cmd_sensitivity)
     _register_modules(sub)
     if "demo" not in sub.choices:  # until the two-process demo exists, `demo` is the in-process one
         d2 = sub.add_parser("demo", help="run the paper scenario end to end and print estimates")
-        d2.add_argument("--noise", type=float, default=1e-4)
-        d2.add_argument("--seed", type=int, default=0)
+        d2.add_argument("--noise", type=nonnegative_float, default=1e-4)
+        d2.add_argument("--seed", type=nonnegative_int, default=0)
         d2.set_defaults(func=cmd_demo)
     return p
 
@@ -351,6 +442,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        # the reader of stdout went away (payload-id identify ... | head): stop quietly, and
+        # keep Python from failing again on flushing the closed stdout at exit
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except ModuleNotFoundError as exc:
         advice = missing_extra(exc)
         if advice is None:

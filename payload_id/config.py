@@ -77,8 +77,12 @@ def find_msg_config(name: str) -> Path:
         for cand in (d / name, d / f"{name}.yaml"):
             if cand.exists():
                 return cand
-    raise ConfigError(f"params file {name!r} not found (looked in "
-                      + ", ".join(str(d) for d in dict.fromkeys(dirs)) + ")")
+    found = [d for d in dict.fromkeys(dirs) if d.is_dir()]
+    shipped = sorted({f.name for d in found for f in d.glob("*.yaml")})
+    raise ConfigError(f"params file {name!r} not found: no such file in the current directory "
+                      f"({Path.cwd()}), nor a shipped one of that name in "
+                      + (", ".join(str(d) for d in found) or "any msg_configs directory")
+                      + (f" (shipped: {', '.join(shipped)})" if shipped else ""))
 
 
 # --- rcl's value typing ---------------------------------------------------------------------
@@ -435,6 +439,14 @@ def identifier_config_from_params(params: dict[str, Any]) -> IdentifierConfig:
             max_frequency_mismatch=g("max_frequency_mismatch"))
     except ValueError as exc:
         raise ParameterError("identification", str(exc)) from exc
+
+
+def load_sample_rate(path: str | Path | None, node_name: str = "identifier") -> float:
+    """``sample_rate`` [Hz] of the node ``node_name`` in a params file (its default without
+    one), range-checked like the node's."""
+    raw = load_params_file(find_msg_config(str(path)), node_name) if path else {}
+    return resolve(TIME_PARAMETERS, {k: v for k, v in raw.items()
+                                     if k == "sample_rate"})["sample_rate"]
 
 
 def load_identifier_config(path: str | Path | None, node_name: str = "identifier",

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from payload_id.arguments import nonnegative_float, nonnegative_int, positive_float
 from payload_id.ros.processes import node_env, param_args, simulator_stop, start_node, stop_process
 
 __all__ = ["DemoResult", "default_method", "register", "run_demo"]
@@ -75,26 +76,26 @@ def register(subparsers: Any) -> None:
         description="The paper scenario as two ROS 2 nodes (simulator, identifier) over the "
                     "built-in DDS runtime on the loopback interface; every estimate is printed "
                     "beside the truth with its uncertainty and status. About 10 s.")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (20)")
+    p.add_argument("--duration", type=positive_float, default=20.0, help="simulated time [s] (20)")
     p.add_argument("--change-at", type=float, default=10.0,
                    help="time [s] at which the payload changes (10; < 0: never)")
-    p.add_argument("--mass", type=float, default=None,
+    p.add_argument("--mass", type=positive_float, default=None,
                    help="initial payload mass [kg] (params file: 100)")
-    p.add_argument("--inertia", type=float, default=None,
+    p.add_argument("--inertia", type=positive_float, default=None,
                    help="initial payload inertia [kg m^2] (params file: 200)")
-    p.add_argument("--new-mass", type=float, default=150.0, help="mass after the change (150)")
-    p.add_argument("--new-inertia", type=float, default=300.0,
+    p.add_argument("--new-mass", type=positive_float, default=150.0, help="mass after the change (150)")
+    p.add_argument("--new-inertia", type=positive_float, default=300.0,
                    help="inertia after the change (300)")
-    p.add_argument("--noise", type=float, default=0.05,
+    p.add_argument("--noise", type=nonnegative_float, default=0.05,
                    help="measurement noise SD as a fraction of each channel's RMS (0.05)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="noise seed")
     p.add_argument("--method", default=None,
                    help="identification method (default: the most accurate available, "
                         f"{default_method()!r})")
     p.add_argument("--compare", metavar="METHOD", default=None,
                    help="also run a second identifier with METHOD (e.g. paper: the paper's own "
                         "OKID/ERA chain) on the same measurements, printed beside")
-    p.add_argument("--real-time-factor", type=float, default=4.0,
+    p.add_argument("--real-time-factor", type=nonnegative_float, default=4.0,
                    help="simulation speed, 1 = wall clock, 0 = as fast as the identifier "
                         "consumes (4)")
     p.add_argument("--nonlinear", action="store_true",
@@ -105,7 +106,7 @@ def register(subparsers: Any) -> None:
                         "paper_strain_gauges.yaml: encoder + gyro + 3 strain gauges)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID (default: random in [100, 232])")
-    p.add_argument("--timeout", type=float, default=110.0,
+    p.add_argument("--timeout", type=positive_float, default=110.0,
                    help="stop everything after this many wall seconds (110)")
     p.set_defaults(func=cmd_demo)
 

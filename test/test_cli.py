@@ -117,3 +117,118 @@ def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
         r.stderr
     r = run("identify", str(csv), "--method", "modal")
     assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "r.csv", "--duration", "-1"], ["simulate", "r.csv", "--dt", "0"],
+    ["simulate", "r.csv", "--noise", "-0.05"], ["simulate", "r.csv", "--seed", "-3"],
+    ["simulate", "r.csv", "--mass", "0"], ["simulate", "r.csv", "--dt", "nan"],
+    ["simulate", "r.csv", "--linear", "--nonlinear"],
+    ["identify", "r.csv", "--method", "foo"], ["identify", "r.csv", "--sample-rate", "0"],
+    ["sensitivity", "--seeds", "0"], ["sensitivity", "--method", "foo"],
+    ["demo-inprocess", "--noise", "-1"],
+    ["accuracy", "--seeds", "0"], ["accuracy", "--noise", "-0.1"],
+    ["reproduce", "--runs", "0"], ["reproduce", "--seed", "-1"],
+    ["demo", "--duration", "0"], ["demo", "--real-time-factor", "-1"], ["demo", "--mass", "-5"],
+    ["record", "out", "--duration", "0"],
+    ["bench", "--repeats", "0"], ["bench", "--blas-threads", "-1"]])
+def test_out_of_range_options_are_usage_errors_before_any_work(argv, tmp_path, monkeypatch,
+                                                               capsys):
+    """Every numeric option of every subcommand is checked by argparse: status 2 and an
+    `error: argument --x: ...` line, no traceback (--duration -1 and --dt 0 had raised
+    ValueError and ZeroDivisionError inside simulate)."""
+    from payload_id.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "error: argument " in err, err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_simulate_uses_the_params_files_simulator_parameters(tmp_path):
+    """sample_rate, noise_level, seed and excitation.* of the params file reach the record
+    (they had been dropped without a word); options override them; identify checks the time
+    column against the file's sample_rate."""
+    import numpy as np
+
+    params = tmp_path / "p500.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    sample_rate: 500.0\n"
+                      "/**/simulator:\n  ros__parameters:\n    noise_level: 0.05\n    seed: 7\n"
+                      "    excitation:\n      kind: prbs\n      amplitude: 20.0\n"
+                      "      bit_time: 0.02\n      duration: 0.0\n")
+    rec = tmp_path / "r.npz"
+    r = run("simulate", str(rec), "--params-file", str(params), "--duration", "4")
+    assert r.returncode == 0, r.stderr
+    assert "500 Hz" in r.stdout and "prbs" in r.stdout and "noise 0.05, seed 7" in r.stdout
+    z = np.load(rec)
+    assert z["t"].size == 2000 and np.allclose(np.diff(z["t"]), 0.002)
+    assert set(np.unique(z["tau"])) == {-20.0, 20.0}           # the PRBS, not the sine burst
+    clean = tmp_path / "clean.npz"
+    assert run("simulate", str(clean), "--params-file", str(params), "--duration", "4",
+               "--noise", "0").returncode == 0
+    resid = np.load(clean)["theta"] - z["theta"]
+    assert 0.03 < np.std(resid) / np.sqrt(np.mean(z["theta"] ** 2)) < 0.07
+    # the record's rate is the file's: identified with it; with the shipped 1 kHz file refused
+    r = run("identify", str(rec), "--params-file", str(params), "--method", "ml")
+    assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
+    r = run("identify", str(rec))
+    assert r.returncode == 2 and "steps by 0.002 s (500 Hz)" in r.stderr \
+        and "sample_rate of paper_full_states.yaml is 1000 Hz" in r.stderr, r.stderr
+    r = run("identify", str(rec), "--sample-rate", "500", "--method", "ml")
+    assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
+
+
+def test_simulate_refuses_what_a_record_cannot_hold_and_keeps_existing_files(tmp_path):
+    change = tmp_path / "change.yaml"
+    change.write_text("/**/simulator:\n  ros__parameters:\n    payload:\n"
+                      "      change_time: 10.0\n")
+    r = run("simulate", str(tmp_path / "c.npz"), "--params-file", str(change))
+    assert r.returncode == 2 and "payload.change_time" in r.stderr and "one payload" in r.stderr
+    assert not (tmp_path / "c.npz").exists()
+    rec = tmp_path / "r.csv"
+    assert run("simulate", str(rec), "--noise", "0.05").returncode == 0
+    noisy = rec.read_bytes()
+    r = run("simulate", str(rec))
+    assert r.returncode == 2 and "exists (use --force" in r.stderr
+    assert rec.read_bytes() == noisy                              # not replaced
+    assert run("simulate", str(rec), "--force").returncode == 0 and rec.read_bytes() != noisy
+
+
+def test_identify_refuses_a_time_column_in_other_units_and_duplicate_columns(tmp_path):
+    import numpy as np
+
+    rec = tmp_path / "r.npz"
+    assert run("simulate", str(rec)).returncode == 0
+    z = dict(np.load(rec))
+    ms = tmp_path / "ms.npz"
+    np.savez(ms, **{**z, "t": z["t"] * 1000.0})                    # t in milliseconds
+    r = run("identify", str(ms))
+    assert r.returncode == 2 and "steps by 1 s (1 Hz)" in r.stderr \
+        and "t must be in seconds" in r.stderr, r.stderr
+    dup = tmp_path / "dup.csv"
+    dup.write_text("t,tau,theta,theta\n0,0,0,0\n")
+    r = run("identify", str(dup))
+    assert r.returncode == 2 and "dup.csv:1: column 'theta' appears twice (columns 3 and 4)" \
+        in r.stderr, r.stderr
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_the_work(tmp_path):
+    (tmp_path / "file").write_text("x")
+    r = run("reproduce", "--runs", "2", "--out", str(tmp_path / "file"), "--no-figures")
+    assert r.returncode == 2 and "is a file, not a directory" in r.stderr, r.stderr
+    r = run("sensitivity", "--seeds", "1", "--markdown", str(tmp_path / "no" / "t.md"))
+    assert r.returncode == 2 and "does not exist" in r.stderr, r.stderr
+    r = run("accuracy", "--seeds", "2", "--json", str(tmp_path / "no" / "a.json"))
+    assert r.returncode == 2 and "does not exist" in r.stderr, r.stderr
+
+
+def test_a_closed_stdout_pipe_ends_the_command_quietly(tmp_path):
+    rec = tmp_path / "r.npz"
+    assert run("simulate", str(rec)).returncode == 0
+    cmd = [sys.executable, "-m", "payload_id.cli", "identify", str(rec), "--method", "modal"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()                                             # as `| head -0` does
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 1 and "Traceback" not in err, err

@@ -17,6 +17,8 @@ import sys
 import warnings
 from typing import Any
 
+from payload_id.arguments import positive_float
+
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 
@@ -123,7 +125,7 @@ def register(subparsers: Any) -> None:
                    help="record only these suite topics (default: all)")
     r.add_argument("--version", type=int, choices=(8, 9), default=8,
                    help="rosbag2 bag version: 8 (Humble, default) or 9 (Jazzy)")
-    r.add_argument("--duration", type=float, default=None, metavar="S",
+    r.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds of wall time (default: until SIGINT/SIGTERM)")
     r.add_argument("--compression", choices=("zstd",), default=None,
                    help="zstd MCAP chunk compression")

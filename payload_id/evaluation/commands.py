@@ -12,6 +12,9 @@ import json
 import sys
 from pathlib import Path
 
+from payload_id.arguments import nonnegative_float, nonnegative_int, positive_int
+from payload_id.outputs import output_problem
+
 
 def _methods_list(values: list[str] | None) -> list[str] | None:
     if not values:
@@ -40,6 +43,10 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
     plan = {s: tuple(methods) if methods else DEFAULT_PLAN.get(s, ("modal", "ml")) for s in chosen}
     if args.seeds < 2:
         print("error: --seeds must be >= 2 (an SD needs two runs)", file=sys.stderr)
+        return 2
+    problem = output_problem(args.markdown) or output_problem(args.json)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     rep = accuracy_report(seeds=args.seeds, noise=args.noise, plan=plan,
@@ -72,6 +79,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return 2
     if args.runs < 2:
         print("error: --runs must be >= 2", file=sys.stderr)
+        return 2
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        print(f"error: --out {args.out} is a file, not a directory", file=sys.stderr)
         return 2
     if not args.no_figures:
         import importlib.util
@@ -125,10 +135,10 @@ def register(subparsers) -> None:
         "accuracy", help="Monte Carlo accuracy of the modal stage and ML against the CRLB",
         description="Run payload_id.evaluation.accuracy.accuracy_report and print its tables "
                     "(exit status 1 when an issue-3 target is not met).")
-    a.add_argument("--seeds", type=int, default=50, help="noisy runs per scenario (default 50)")
-    a.add_argument("--noise", type=float, default=0.05,
+    a.add_argument("--seeds", type=positive_int, default=50, help="noisy runs per scenario (default 50)")
+    a.add_argument("--noise", type=nonnegative_float, default=0.05,
                    help="noise SD as a fraction of each channel's RMS (default 0.05)")
-    a.add_argument("--first-seed", type=int, default=0, help="first noise seed (default 0)")
+    a.add_argument("--first-seed", type=nonnegative_int, default=0, help="first noise seed (default 0)")
     a.add_argument("--scenario", action="append",
                    help="scenario to run (repeatable; default all): paper_full, paper_strain, "
                         "mid_motion_full, mid_motion_strain, mismatch_6on2, matched_6on6, "
@@ -145,11 +155,11 @@ def register(subparsers) -> None:
         "reproduce", help="reproduce the paper's Tables 2-4 and Figures 3-11 (report + PNGs)",
         description="Monte Carlo study of the paper chain, modal, ML, RLS, APSA and batch LS; "
                     "writes DIR/report.md, DIR/results.json and DIR/fig*.png.")
-    r.add_argument("--runs", type=int, default=100, help="noisy runs per case (default 100; the "
+    r.add_argument("--runs", type=positive_int, default=100, help="noisy runs per case (default 100; the "
                    "paper used 10)")
     r.add_argument("--out", default="reproduce", help="output directory (default ./reproduce)")
-    r.add_argument("--seed", type=int, default=0, help="run i uses noise seed SEED + i (default 0)")
-    r.add_argument("--noise", type=float, action="append",
+    r.add_argument("--seed", type=nonnegative_int, default=0, help="run i uses noise seed SEED + i (default 0)")
+    r.add_argument("--noise", type=nonnegative_float, action="append",
                    help="noise level (repeatable; default 1e-4, 0.01, 0.05; 0.05 is always run)")
     r.add_argument("--sensor-set", action="append", help="full and/or strain (default both)")
     r.add_argument("--method", action="append",
