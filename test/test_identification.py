@@ -624,3 +624,25 @@ def test_model_derived_quantities_are_built_once_with_one_blas_thread():
                                               if i["user_api"] == "blas"])
         assert seen and set(seen) == {1}
         assert model.derive("probe", lambda: 1 / 0) is seen  # built once
+
+
+def test_stamp_jitter_is_tolerated_up_to_the_stamp_step_tolerance():
+    """Every method uses the mean sample interval only: stamps that jitter by microseconds
+    identify as the uniform ones do (0.3 us of jitter had been an ERROR), a step 6 % off the
+    interval is still refused, and the largest deviation is in the quality record."""
+    from payload_id.identification.pipeline import STAMP_STEP_TOLERANCE
+
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s)
+    ref = identify(w, cfg)
+    jitter = 3e-7 * np.random.default_rng(0).standard_normal(w.t.size)
+    jitter[[0, -1]] = 0.0                                  # the same span, the same mean dt
+    est = identify(Window(w.t + jitter, w.tau, w.y, w.channels), cfg)
+    assert est.status == ref.status == OK, est.reasons
+    assert est.mass == ref.mass and est.inertia == ref.inertia
+    assert 1e-4 < est.quality["stamp_jitter"] < 2e-3 and ref.quality["stamp_jitter"] < 1e-9
+    t = w.t.copy()
+    t[900:] += (STAMP_STEP_TOLERANCE + 0.01) * 1e-3     # one step 6 % long
+    est = identify(Window(t, w.tau, w.y, w.channels), cfg)
+    assert est.status == ERROR and "uniformly spaced" in est.reasons[0]

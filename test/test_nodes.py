@@ -419,3 +419,23 @@ def test_topics_whose_stamps_stop_matching_are_named_and_the_final_report_says_s
 def test_era_sizes_that_cannot_fit_the_window_stop_the_node_at_start() -> None:
     with pytest.raises(ParameterError, match="identification.era_alpha.*2002 samples do not fit"):
         IdentifierNode({"identification.era_alpha": 1000, "identification.era_beta": 1000})
+
+
+def test_epoch_stamps_at_4_khz_identify_as_stamps_from_zero():
+    """A robot's stamps are wall-clock (1.7e9 s): the identifier turns a window's stamps into
+    seconds from its first stamp in integers, so float seconds do not round them (at 4 kHz the
+    rounding of epoch seconds, 2.4e-7 s, had failed the uniform-stamp check: every window an
+    ERROR)."""
+    epoch_ns = 1_700_000_000_123_456_789
+    params = {"linear": True, "duration": 4.5, "sample_rate": 4000.0}
+    steps = simulate(params)
+    shifted = [(dataclasses.replace(j, stamp_ns=j.stamp_ns + epoch_ns),
+                dataclasses.replace(k, stamp_ns=k.stamp_ns + epoch_ns), m, i)
+               for j, k, m, i in steps]
+    runs = [estimates(feed(IdentifierNode({"sample_rate": 4000.0}), in_order(s)))
+            for s in (steps, shifted)]
+    assert [len(r) for r in runs] == [1, 1]
+    plain, epoch = runs[0][0], runs[1][0]
+    assert epoch.stamp_ns == plain.stamp_ns + epoch_ns
+    assert rel_err(epoch, (100.0, 200.0)) < 1e-6
+    assert (epoch.mass, epoch.izz) == (plain.mass, plain.izz)

@@ -179,6 +179,13 @@ def saturation(row: np.ndarray, at_least: int = 1,
     return best, value
 
 
+#: largest deviation of a stamp step from the sample interval, as a fraction of it, that is
+#: clock jitter and not a gap: every method uses the mean interval only (samples are taken as
+#: uniform), a lost sample is a step of 2 intervals, and a driver's stamps jitter by
+#: microseconds (0.3 us of jitter had made every window an ERROR at the old 1e-3)
+STAMP_STEP_TOLERANCE = 0.05
+
+
 def sample_interval(t: np.ndarray) -> float:
     """The sample interval [s] of uniformly stamped samples ``t`` (K >= 2): the span over
     K - 1. Not the median of the steps: epoch stamps (t ~ 1.7e9 s) hold each step only to
@@ -252,7 +259,9 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
         est.flag(ERROR, f"the stamps do not increase: t runs from {window.t[0]:.9g} to "
                  f"{window.t[-1]:.9g} s (reversed or constant time column?)")
         return None
-    if np.max(np.abs(dts - dt)) > 1e-3 * dt:
+    jitter = float(np.max(np.abs(dts - dt))) / dt
+    est.quality["stamp_jitter"] = jitter
+    if jitter > STAMP_STEP_TOLERANCE:
         k = int(np.argmax(np.abs(dts - dt)))
         est.flag(ERROR, f"samples are not uniformly spaced: dt from {dts.min():.6g} to "
                  f"{dts.max():.6g} s, mean {dt:.6g} s; worst step {dts[k]:.6g} s after sample "

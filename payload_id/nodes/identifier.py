@@ -61,7 +61,7 @@ from payload_id.config import (
     identifier_config_from_params,
 )
 from payload_id.identification.estimate import ERROR, OK, WARN, Estimate
-from payload_id.identification.pipeline import IdentifierConfig, Window, identify
+from payload_id.identification.pipeline import STAMP_STEP_TOLERANCE, IdentifierConfig, Window, identify
 from payload_id.nodes.alignment import (
     AlignmentCounters,
     ChannelMap,
@@ -183,7 +183,7 @@ class IdentifierNode:
         rate = p["sample_rate"]
         self.rate = rate
         self.dt_ns = int(round(1e9 / rate))
-        self._tol_ns = max(1, int(1e-3 * 1e9 / rate))
+        self._tol_ns = max(1, int(STAMP_STEP_TOLERANCE * 1e9 / rate))
         self.window_samples = int(round(p["window"] * rate))
         if self.window_samples < 2:
             raise ParameterError("window", f"{p['window']} s is fewer than 2 samples at "
@@ -425,7 +425,9 @@ class IdentifierNode:
                               "of the window (gap, duplicate, out-of-order or NaN inside it)")
             return
         stamps, tau, y = self.buffer.window(first, last)
-        win = Window(stamps * 1e-9, tau, y, self.config.sensors.names)
+        # seconds from the window's first stamp, in integers first: epoch stamps (1.7e9 s) in
+        # float seconds keep only 2.4e-7 s, which is 0.24 % of a step at 10 kHz
+        win = Window((stamps - stamps[0]) * 1e-9, tau, y, self.config.sensors.names)
         end, start = int(stamps[-1]), int(stamps[0])
         if not self.background:
             est, latency_ms = run_identify(win, self.config)
