@@ -335,7 +335,8 @@ def check_sensor_consistency(simulator: dict[str, Any], identifier: dict[str, An
 
 # --- parameter declarations shared by the nodes, `payload-id identify` and replay ----------------
 from payload_id.identification.pipeline import METHODS, IdentifierConfig  # noqa: E402
-from payload_id.model.parameters import PlantParameters, ParameterRangeError  # noqa: E402
+from payload_id.model.parameters import (PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX,  # noqa: E402
+                                         ParameterRangeError, PlantParameters)
 from payload_id.model.sensors import KINDS, SensorConfigError, SensorSet  # noqa: E402
 from payload_id.nodes.params import ParameterError, ParameterSpec, resolve  # noqa: E402
 
@@ -358,9 +359,11 @@ PLANT_PARAMETERS = [
                   choices=("exact", "paper")),
 ]
 PAYLOAD_PARAMETERS = [
-    ParameterSpec("payload.mass", _P.payload_mass, "payload mass m_e [kg]", 0.0, 1e7),
+    ParameterSpec("payload.mass", _P.payload_mass, "payload mass m_e [kg]", 0.0,
+                  PAYLOAD_MASS_MAX),
     ParameterSpec("payload.inertia", _P.payload_inertia,
-                  "payload moment of inertia J_e about its centre of mass [kg m^2]", 0.0, 1e8),
+                  "payload moment of inertia J_e about its centre of mass [kg m^2]", 0.0,
+                  PAYLOAD_INERTIA_MAX),
 ]
 SENSOR_PARAMETERS = [
     ParameterSpec("sensors.names", ["theta", "eta_1", "eta_2", "theta_dot", "eta_1_dot",

@@ -646,3 +646,22 @@ def test_stamp_jitter_is_tolerated_up_to_the_stamp_step_tolerance():
     t[900:] += (STAMP_STEP_TOLERANCE + 0.01) * 1e-3     # one step 6 % long
     est = identify(Window(t, w.tau, w.y, w.channels), cfg)
     assert est.status == ERROR and "uniformly spaced" in est.reasons[0]
+
+
+@pytest.mark.parametrize("method,noise,factor", [("modal", 0.0, 1000.0), ("ml", 0.01, 10.0)])
+def test_an_estimate_beyond_any_payload_is_withheld(method, noise, factor):
+    """A torque recorded in other units made modal / ml report 2.3e13 kg / 6.2e10 kg with tiny
+    SDs as WARN, which a node publishes by default: beyond the largest payload a plant may
+    carry it is an ERROR, the values withheld."""
+    from payload_id.model.parameters import PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX
+
+    s = strain_gauge_sensors()
+    rec = simulate(ManipulatorModel(PAPER_PLANT), s, PaperBurst(), 1.8, 1e-3)
+    y, _ = add_noise(rec.y, noise, 6)
+    cfg = IdentifierConfig(PAPER_PLANT, s, method=method)
+    est = identify(Window(rec.t, rec.tau * factor, y, s.names), cfg)
+    assert est.status == ERROR and math.isnan(est.mass) and math.isnan(est.inertia)
+    assert any("implausible estimate" in r and "other units" in r for r in est.reasons), \
+        est.reasons
+    ok = identify(Window(rec.t, rec.tau, y, s.names), cfg)
+    assert ok.status == OK and ok.mass < PAYLOAD_MASS_MAX and ok.inertia < PAYLOAD_INERTIA_MAX

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from payload_id.identification.modal import ModalEstimate
+from payload_id.model.parameters import PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX
 
 OK, WARN, ERROR = "OK", "WARN", "ERROR"
 _LEVEL = {OK: 0, WARN: 1, ERROR: 2}
@@ -82,6 +83,12 @@ class Estimate:
         if not (math.isfinite(mass) and math.isfinite(inertia) and mass > 0 and inertia > 0):
             self.withhold(f"physically inconsistent estimate: mass {mass:.4g} kg, inertia "
                           f"{inertia:.4g} kg m^2 (both must be > 0)")
+            return False
+        if mass > PAYLOAD_MASS_MAX or inertia > PAYLOAD_INERTIA_MAX:
+            self.withhold(f"implausible estimate: mass {mass:.4g} kg, inertia {inertia:.4g} "
+                          f"kg m^2, beyond any payload a plant may carry ({PAYLOAD_MASS_MAX:g} "
+                          f"kg, {PAYLOAD_INERTIA_MAX:g} kg m^2): torque or sensors in other "
+                          "units, or data the model does not describe")
             return False
         self.mass, self.inertia = float(mass), float(inertia)
         # the rounding floor: noise-free windows give statistical SDs of 1e-13 relative while

@@ -13,6 +13,11 @@ class ParameterRangeError(ValueError):
         self.field = field
 
 
+#: the largest payload a plant may carry [kg], [kg m^2]: the bounds of the parameters and of
+#: an estimate (beyond them the data are in the wrong units or do not fit the model)
+PAYLOAD_MASS_MAX = 1e7
+PAYLOAD_INERTIA_MAX = 1e8
+
 _RANGES = {
     # field: (low, high, low_inclusive, unit)
     "length": (0.0, 1e3, False, "m"),
@@ -20,8 +25,8 @@ _RANGES = {
     "youngs_modulus": (0.0, 1e13, False, "Pa"),
     "area_moment": (0.0, 1.0, False, "m^4"),
     "thickness": (0.0, 10.0, False, "m"),
-    "payload_mass": (0.0, 1e7, True, "kg"),
-    "payload_inertia": (0.0, 1e8, True, "kg m^2"),
+    "payload_mass": (0.0, PAYLOAD_MASS_MAX, True, "kg"),
+    "payload_inertia": (0.0, PAYLOAD_INERTIA_MAX, True, "kg m^2"),
     "damping_ratio": (0.0, 1.0, True, "-"),
     "working_point": (-2 * math.pi, 2 * math.pi, True, "rad"),
 }

@@ -62,6 +62,7 @@ from payload_id.nodes.samples import (
     Publication,
     StateSample,
 )
+from payload_id.model.parameters import PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX
 from payload_id.simulation.excitation import Chirp, Multisine, PaperBurst, Prbs
 from payload_id.simulation.plant import Plant
 
@@ -102,9 +103,10 @@ SIMULATOR_OWN_PARAMETERS = [
     ParameterSpec("payload.change_time", -1.0,
                   "time [s] at which the payload changes (capture event); < 0 = never",
                   -1.0, 1e9),
-    ParameterSpec("payload.new_mass", 150.0, "payload mass m_e [kg] after the change", 0.0, 1e7),
+    ParameterSpec("payload.new_mass", 150.0, "payload mass m_e [kg] after the change", 0.0,
+                  PAYLOAD_MASS_MAX),
     ParameterSpec("payload.new_inertia", 300.0,
-                  "payload inertia J_e [kg m^2] after the change", 0.0, 1e8),
+                  "payload inertia J_e [kg m^2] after the change", 0.0, PAYLOAD_INERTIA_MAX),
     ParameterSpec("frame_id", "", "header.frame_id of every published message"),
     ParameterSpec("ack_every", 100,
                   "real_time_factor 0: steps published between waits for the readers' "
