@@ -665,3 +665,49 @@ def test_an_estimate_beyond_any_payload_is_withheld(method, noise, factor):
         est.reasons
     ok = identify(Window(rec.t, rec.tau, y, s.names), cfg)
     assert ok.status == OK and ok.mass < PAYLOAD_MASS_MAX and ok.inertia < PAYLOAD_INERTIA_MAX
+
+
+def test_paper_chain_ok_estimates_are_within_their_sds_at_small_noise():
+    """At 1e-4 noise the stacked least squares' SDs miss the mode-shape errors: a review found
+    OK estimates 5-12 % off. The modes' own payloads must agree (payload.mode_consistency):
+    over 60 seeds no OK estimate is more than 5 SD or 5 % off, and the windows flagged for it
+    carry the chi-square in their quality."""
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s)
+    worst_z, worst_pct, flagged = 0.0, 0.0, 0
+    for seed in range(1000, 1060):
+        y, _ = add_noise(w.y, 1e-4, seed)
+        est = identify(Window(w.t, w.tau, y, w.channels), cfg)
+        if any("modes' payloads disagree" in r for r in est.reasons):
+            flagged += 1
+            assert est.status == "WARN" and est.quality["mode_consistency_chi2"] > 18.4
+        if est.status == OK:
+            worst_z = max(worst_z, abs(est.mass - 100) / est.sd_mass,
+                          abs(est.inertia - 200) / est.sd_inertia)
+            worst_pct = max(worst_pct, 100 * abs(est.mass / 100 - 1),
+                            100 * abs(est.inertia / 200 - 1))
+    assert worst_z < 5 and worst_pct < 5
+    assert flagged >= 10
+
+
+def test_mode_consistency_is_chi_square_of_the_modes_disagreement():
+    from payload_id.identification import mode_consistency, payload_equations
+
+    model = ManipulatorModel(PAPER_PLANT)
+    omega, shapes = model.undamped_modes
+    exact = {j: payload_equations(model, 1j * omega[j], shapes[:, j].astype(complex))
+             for j in (1, 2)}
+    rng = np.random.default_rng(0)
+    rows = []
+    for j in (1, 2):   # the exact modes' rows, plus row noise of 1e-6 relative
+        xi, d = exact[j]
+        rows.append((xi, d + 1e-6 * np.abs(d).max() * rng.standard_normal(d.size)))
+    chi2, dof = mode_consistency([r[0] for r in rows], [r[1] for r in rows])
+    assert dof == 2 and chi2 < 18.4
+    xi2, d2 = exact[2]
+    bent = xi2 @ np.array([110.0, 220.0])   # mode 2 alone says 110 kg, 220 kg m^2
+    chi2_bad, _ = mode_consistency([rows[0][0], xi2], [rows[0][1], bent])
+    assert chi2_bad > 1e3
+    assert mode_consistency([rows[0][0]], [rows[0][1]]) == (pytest.approx(float("nan"),
+                                                                           nan_ok=True), 0)

@@ -1,6 +1,7 @@
 """The result of one identification window: estimate, uncertainty, quality and its reasons."""
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,6 +29,21 @@ def inverse_information(information: np.ndarray) -> np.ndarray:
     symmetric bit for bit (it is published as a matrix). Raises ``LinAlgError`` like inv."""
     cov = np.linalg.inv(information)
     return 0.5 * (cov + cov.T)
+
+
+#: probability with which a consistent fit fails a model check (:func:`chi2_limit`)
+CHECK_FALSE_ALARM = 1e-4
+
+
+@functools.lru_cache(maxsize=64)
+def chi2_limit(dof: int) -> float:
+    """The chi-square value a consistent fit exceeds with probability
+    :data:`CHECK_FALSE_ALARM` on ``dof`` degrees of freedom (inf for dof <= 0)."""
+    if dof <= 0:
+        return math.inf
+    import scipy.stats
+
+    return float(scipy.stats.chi2.isf(CHECK_FALSE_ALARM, dof))
 
 
 class IdentificationError(ValueError):

@@ -55,7 +55,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from payload_id.identification.estimate import ERROR, WARN, WEAK, Estimate, inverse_information
+from payload_id.identification.estimate import (ERROR, WARN, WEAK, Estimate, chi2_limit,
+                                                 inverse_information)
 from payload_id.identification.outliers import flag_outliers
 from payload_id.identification.refine import OutputErrorModel
 from payload_id.identification.pipeline import check_window, unit_rms
@@ -712,16 +713,6 @@ def _enter_missing(model: OutputErrorModel, basis: WindowBasis, y: np.ndarray,
     return cands[min(scored)[1]] if scored else cands[0]
 
 
-@functools.lru_cache(maxsize=16)
-def _chi2_limit(dof: int) -> float:
-    """The chi-square value a consistent fit exceeds with probability 1e-4 (inf for dof 0)."""
-    if dof <= 0:
-        return math.inf
-    import scipy.stats
-
-    return float(scipy.stats.chi2.isf(1e-4, dof))
-
-
 def _gaps(fit: FrequencyFit, om_model: np.ndarray) -> dict[int, float]:
     """|model frequency at the payload - identified frequency| / SD per identified mode."""
     return {j: abs(om_model[j] - w) / fit.sd[j] for j, w in fit.omegas.items()}
@@ -781,7 +772,7 @@ def frequency_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
         run = _passes(model, basis, y, {**start, 1: w1}, count)
     gaps = _gaps(run.fit, run.omega_model)
     if run.equations.count > 2 and (max(gaps.values()) > RESTART_GAP_SD
-                                    or run.chi2 > _chi2_limit(run.equations.count - 2)):
+                                    or run.chi2 > chi2_limit(run.equations.count - 2)):
         # restart each disagreeing mode once at the frequency the other equations give it; a
         # restart replaces the best run so far when it has converged, has as many equations as
         # the first run (fewer would make its chi-square small by having less to test), agrees
@@ -858,7 +849,7 @@ def identify_frequency(window, config) -> Estimate:
     bad = [f"mode {j}: identified {res.fit.omegas[j]:.6g} rad/s, model {res.omega_model[j]:.6g} "
            f"rad/s ({g:.3g} SD)" for j, g in gaps.items() if g > gmax]
     q["forced_response_chi2"], q["forced_response_dof"] = res.forced_chi2, float(res.forced_dof)
-    if not res.forced_chi2 <= _chi2_limit(res.forced_dof):  # NaN fails too
+    if not res.forced_chi2 <= chi2_limit(res.forced_dof):  # NaN fails too
         est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
                  f"the forced response (chi-square {res.forced_chi2:.3g} on "
                  f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
@@ -882,7 +873,7 @@ def identify_frequency(window, config) -> Estimate:
                  f"{q['frequency_last_step_sd']:.3g} SD, so they and their SDs are not the "
                  f"optimum's ({WEAK})")
     # the SDs have a rounding floor (SD_FLOOR), so both tests hold on noise-free data too
-    if res.chi2 > _chi2_limit(res.dof):
+    if res.chi2 > chi2_limit(res.dof):
         est.flag(WARN, f"model mismatch: the payload equations disagree (chi-square "
                  f"{res.chi2:.3g} on {res.dof} dof; identified frequencies "
                  + ", ".join(f"{w:.6g}" for w in res.fit.omegas.values()) + " rad/s"

@@ -11,11 +11,12 @@ by least squares (Eq. 54). For N = 3 the rows are exactly Appendix B's a_ij and 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from payload_id.identification.estimate import inverse_information
+from payload_id.identification.estimate import ROUNDING_RELATIVE_SD, inverse_information
 from payload_id.model.manipulator import ManipulatorModel
 
 
@@ -62,3 +63,29 @@ def solve_payload(xi: np.ndarray, delta: np.ndarray) -> PayloadFit:
         cov = np.full((2, 2), np.inf)
     return PayloadFit(float(w[0]), float(w[1]), cov, cond, xi.shape[0],
                       float(np.sqrt(np.mean(resid**2))), int(rank))
+
+
+def mode_consistency(xi_rows: list[np.ndarray], d_rows: list[np.ndarray]) -> tuple[float, int]:
+    """(chi-square, dof): do the modes agree on the payload? Each mode's own rows (Eq. 52-53
+    for that mode alone) give a solution w_j with its residual covariance C_j (plus the
+    rounding floor :data:`~payload_id.identification.estimate.ROUNDING_RELATIVE_SD`); the
+    statistic is sum_j (w_j - w)^T C_j^-1 (w_j - w) about their weighted mean w, on
+    2 (n_modes - 1) dof (for two modes d^T (C_1 + C_2)^-1 d, d = w_1 - w_2). The stacked fit's
+    covariance (:func:`solve_payload`) sees only the residual of the rows, not how far apart
+    the modes' payloads are, so it is too small when the identified mode shapes are off.
+    (nan, 0) with fewer than two modes or a mode that alone does not determine both
+    parameters."""
+    if len(xi_rows) < 2:
+        return math.nan, 0
+    ws, infos = [], []
+    for xi, d in zip(xi_rows, d_rows):
+        fit = solve_payload(xi, d)
+        if fit.rank < 2 or not np.all(np.isfinite(fit.covariance)):
+            return math.nan, 0
+        w = np.array([fit.mass, fit.inertia])
+        cov = fit.covariance + np.diag((ROUNDING_RELATIVE_SD * np.abs(w)) ** 2)
+        ws.append(w)
+        infos.append(inverse_information(cov))
+    mean = np.linalg.solve(sum(infos), sum(i @ w for i, w in zip(infos, ws)))
+    chi2 = float(sum((w - mean) @ i @ (w - mean) for i, w in zip(infos, ws)))
+    return chi2, 2 * (len(ws) - 1)
