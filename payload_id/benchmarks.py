@@ -1,5 +1,5 @@
 """``payload-id bench``: how fast payload_id identifies, streams and replays, against the
-alternatives, measured in one process run (issue 7).
+alternatives, measured in one process run.
 
 Sections (each a function returning a JSON-ready dict; :func:`run_benchmark` runs them all):
 
@@ -1720,7 +1720,7 @@ def render_markdown(r: dict[str, Any]) -> str:
     L.append("- Timings: median (interquartile range) of repeated calls, methods called "
              "round-robin in one loop. Times in ms unless stated.")
     L.append("")
-    L.append("## Targets (issue 7)")
+    L.append("## Targets")
     L.append("")
     L += _table(["target", "measured", "met"],
                 [[t["target"], t["measured"], "n/a" if t["met"] is None else

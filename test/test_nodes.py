@@ -439,3 +439,22 @@ def test_epoch_stamps_at_4_khz_identify_as_stamps_from_zero():
     assert epoch.stamp_ns == plain.stamp_ns + epoch_ns
     assert rel_err(epoch, (100.0, 200.0)) < 1e-6
     assert (epoch.mass, epoch.izz) == (plain.mass, plain.izz)
+
+
+def test_diagnostics_are_named_after_the_node_as_diagnostic_updater_names_them(plain_run):
+    """/diagnostics is global: two identifiers in /arm1 and /arm2 must not publish one status
+    name (diagnostics tools key their entries by it). Named as diagnostic_updater names a
+    node's statuses: the node's name (here fully qualified, without the leading slash)."""
+    from payload_id.nodes.identifier import diagnostic_status_name
+
+    names = {}
+    for full in (None, "/arm1/identifier", "/arm2/id2"):
+        node = IdentifierNode({}, full_name=full)
+        diags = [p.sample for p in feed(node, in_order(plain_run[:3000]))
+                 if p.topic == TOPIC_DIAGNOSTICS]
+        assert diags and len({d.name for d in diags}) == 1
+        names[full] = diags[0].name
+    assert names == {None: "identifier: payload estimate",
+                     "/arm1/identifier": "arm1/identifier: payload estimate",
+                     "/arm2/id2": "arm2/id2: payload estimate"}
+    assert diagnostic_status_name("/identifier") == names[None]

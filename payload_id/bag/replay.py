@@ -89,7 +89,6 @@ __all__ = [
 DEFAULT_PARAMS_FILE = DEFAULT_MSG_CONFIG
 #: Reorder tolerance [messages] when sorting by header stamp (10 s of both topics at 1 kHz).
 DEFAULT_REORDER_WINDOW = 20_000
-_DIAG_NAME = "identifier: payload estimate"
 _GC_THRESHOLD = 100_000  # generation-0 threshold of the cyclic GC during a replay
 #: a measurement topic's header stamps this far below its newest (in arrival order), in
 #: CLOCK_RESET_MESSAGES messages in a row (the node's rule), start a new timeline (a simulator
@@ -539,7 +538,8 @@ def replay(bag_path: str | Path, params: Mapping[str, Any] | None = None, *,
         raise ValueError(f"reorder_window must be an integer >= 1, got {reorder_window!r}")
     ns = normalize_namespace(namespace)
     raw = identifier_params(params_file, params, method=method, namespace=ns)
-    node = IdentifierNode(raw)  # invalid parameters fail before the bag is read
+    # invalid parameters fail before the bag is read; named as the live node in namespace ns
+    node = IdentifierNode(raw, full_name=f"{ns}/{IdentifierNode.NAME}")
     joint = absolute_topic(TOPIC_JOINT_STATES, ns or "/")
     link = absolute_topic(TOPIC_LINK_STATES, ns or "/")
     t0 = time.perf_counter()  # the replay's wall time includes opening (indexing) the bag
@@ -707,7 +707,7 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
         elif msg.topic == diag_topic:
             s = _side_sample(msg, result)
             for d in s if isinstance(s, tuple) else ():
-                if d.name != _DIAG_NAME:
+                if d.name != node.status_name:
                     continue
                 values = dict(d.values)
                 if values.get("final") == "true":

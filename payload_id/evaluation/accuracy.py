@@ -1,4 +1,4 @@
-"""Monte Carlo accuracy study of the identifiers against the Cramér-Rao bound (issue 3).
+"""Monte Carlo accuracy study of the identifiers against the Cramér-Rao bound.
 
 ``accuracy_report(seeds=50)`` simulates the scenarios below, identifies every noisy window with
 the requested methods and prints, per scenario and method: bias, SD, SD / CRLB, the reported SD
@@ -387,7 +387,7 @@ def format_report(rep: AccuracyReport, scen: dict[str, Scenario] | None = None) 
                 f"{int(s['mismatch_flagged'])}/{int(s['runs'])} | {_fmt(s.get('median_ms'), '.0f')} |")
     lines.append("")
     if rep.targets:
-        lines.append("Targets (issue 3)")
+        lines.append("Targets")
         for text, x, ok in rep.targets:
             lines.append(f"- [{'x' if ok else ' '}] {text}: measured {x:.4g}"
                          + ("" if ok else "  (NOT MET)"))

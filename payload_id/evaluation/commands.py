@@ -1,6 +1,6 @@
 """Subcommands ``payload-id accuracy`` and ``payload-id reproduce`` (registered by cli.py).
 
-* ``accuracy``: :func:`payload_id.evaluation.accuracy.accuracy_report` (the issue-3 study of the
+* ``accuracy``: :func:`payload_id.evaluation.accuracy.accuracy_report` (the accuracy study of the
   modal stage and the ML refinement against the Cramér-Rao bound); prints the Markdown tables.
 * ``reproduce``: :func:`payload_id.evaluation.reproduce.reproduce` (the paper's Tables 2-4 and
   Figures 3-11 with every method, docs/reproduce.md).
@@ -134,7 +134,7 @@ def register(subparsers) -> None:
     a = subparsers.add_parser(
         "accuracy", help="Monte Carlo accuracy of the modal stage and ML against the CRLB",
         description="Run payload_id.evaluation.accuracy.accuracy_report and print its tables "
-                    "(exit status 1 when an issue-3 target is not met).")
+                    "(exit status 1 when an accuracy target is not met).")
     a.add_argument("--seeds", type=positive_int, default=50, help="noisy runs per scenario (default 50)")
     a.add_argument("--noise", type=nonnegative_float, default=0.05,
                    help="noise SD as a fraction of each channel's RMS (default 0.05)")

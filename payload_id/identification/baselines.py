@@ -4,7 +4,7 @@ time-domain inverse-dynamics regression.
 What the paper leaves open, and our reading of it. The paper applies RLS and APSA "for Equation
 (52)", i.e. to a linear model delta = Xi w with w = [m_e, J_e], but never says which signals fill
 Xi(t) and delta(t) at time t (Eq. 52 itself is the modal least squares, which has no time index),
-nor which filter, initial values or tuning it used. DESIGN section 2: its baseline results (RLS
+nor which filter, initial values or tuning it used. So its baseline results (RLS
 biased low, 98.1 kg / 197.96 kg m^2 in Table 4) are what the time-domain inverse-dynamics
 regression of the linearized model (Eq. 12) gives on noisy measured signals. This module
 implements that regression; **it is our reading, not the paper's definition.** With

@@ -1,6 +1,6 @@
 """Eigensystem realization algorithm (ERA), paper Eq. 30-36 (Juang and Pappa).
 
-H(k-1) = [Y_{k+i+j}] (alpha block rows, beta block columns); H(0) = R S Sigma^T;
+H(k-1) = [Y_{k+i+j}] (alpha block rows, beta block columns); H(0) = R Sigma S^T (Eq. 31);
 
     A = Sigma_n^-1/2 R_n^T H(1) S_n Sigma_n^-1/2,  B = Sigma_n^1/2 S_n^T E_r,
     C = E_m^T R_n Sigma_n^1/2,                     D = Y_0.

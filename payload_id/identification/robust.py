@@ -45,7 +45,7 @@ has free per-channel coefficients, profiled out of the metric, so the payload is
 rigid response, the identified mode (frequency, shape, participation) and the quasi-static
 response of the others, not from where exactly the model puts the 990 rad/s mode. That costs
 precision (paper scenario: 1-4 x the CRLB) and buys robustness (the nonlinear plant: within
-0.05 %, where the ML, which reads the high modes' phase, is 20 % off and flagged). "all": every
+0.05 %, where the ML, which reads the high modes' phase, is 11 % off and flagged; docs/accuracy.md). "all": every
 mode's frequency tied to the payload, the estimate reaches the CRLB.
 
 Cost: ~15 ms per 1.8 s window with 6 channels on one core (benchmarks/results/bench.md).
@@ -703,7 +703,7 @@ def modal_stage(model: OutputErrorModel, u: np.ndarray, y: np.ndarray,
     w_mode(theta) to first order about the basis frequency; the phase drift of every other
     mode's free vibration gets free per-channel coefficients (profiled out), so the payload is
     not read from how exactly the model places the high modes (robust: it stays within 0.05 %
-    on the nonlinear plant, where the ML is 20 % off; 1-4 x the CRLB). "all" ties every mode's
+    on the nonlinear plant, where the ML is 11 % off; 1-4 x the CRLB). "all" ties every mode's
     frequency to theta: the estimate reaches the CRLB, like the ML, and shares its fragility."""
     if frequency_terms not in ("all", "identified"):
         raise ValueError(f"frequency_terms must be 'all' or 'identified', got {frequency_terms!r}")

@@ -14,7 +14,7 @@ deflection          Cd = [0, phi_i(x)]               link deflection w(x)       
 acceleration        Ca = [x, phi_i(x)]               lateral acceleration at x  m/s^2
 ==================  ===============================  =========================  ========
 
-On the wire (DESIGN section 4): encoder/gyro are ``joint_states`` entry ``joint_1``
+On the wire (docs/ros2.md, Topics): encoder/gyro are ``joint_states`` entry ``joint_1``
 position/velocity (position absolute: theta0 + dtheta); modal kinds are ``link_states`` entry
 ``eta_<i>`` position/velocity; strain, deflection and acceleration are ``link_states`` entries named
 after the channel, value in ``position``.

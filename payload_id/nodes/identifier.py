@@ -176,9 +176,14 @@ class IdentifierNode:
                                        + IDENTIFIER_OWN_PARAMETERS)
     OUTPUT_TOPICS = (TOPIC_ESTIMATE, TOPIC_COVARIANCE, TOPIC_EIGENVALUES, TOPIC_DIAGNOSTICS)
 
-    def __init__(self, params: Mapping[str, Any] | None = None):
+    def __init__(self, params: Mapping[str, Any] | None = None, full_name: str | None = None):
         p = resolve(self.PARAMETERS, dict(params or {}))
         self.params = p
+        #: the node's fully qualified ROS name (``/arm1/identifier``); its /diagnostics status
+        #: is named after it, as diagnostic_updater names a node's statuses, so that
+        #: identifiers in several namespaces are separate entries on the one global topic
+        self.full_name = full_name or "/" + self.NAME
+        self.status_name = diagnostic_status_name(self.full_name)
         self.config: IdentifierConfig = identifier_config_from_params(p)
         rate = p["sample_rate"]
         self.rate = rate
@@ -593,8 +598,14 @@ class IdentifierNode:
         seen: dict[str, str] = {}
         for k, v in values:  # first occurrence wins, keys unique
             seen.setdefault(k, v)
-        return DiagnosticSample(max(0, int(stamp)), int(level), f"{self.NAME}: payload estimate",
+        return DiagnosticSample(max(0, int(stamp)), int(level), self.status_name,
                                 message, HARDWARE_ID, tuple(seen.items()))
+
+
+def diagnostic_status_name(full_name: str) -> str:
+    """``"identifier: payload estimate"`` for ``/identifier``, ``"arm1/identifier: payload
+    estimate"`` for ``/arm1/identifier``: the node's name without the leading slash."""
+    return f"{full_name.strip('/')}: payload estimate"
 
 
 def _slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-#: Names of the topics, relative so that namespaces and remapping work (DESIGN section 4).
+#: Names of the topics, relative so that namespaces and remapping work (docs/ros2.md).
 TOPIC_JOINT_STATES = "joint_states"
 TOPIC_LINK_STATES = "link_states"
 TOPIC_TRUTH = "payload/truth"

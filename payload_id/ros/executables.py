@@ -122,14 +122,15 @@ def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
         runtime = RclpyRuntime(node_cls.NAME, node_cls.PARAMETERS,
                                args=[sys.argv[0] if sys.argv else node_cls.NAME] + argv)
         try:
-            return runtime, node_cls(runtime.params)
+            return runtime, node_cls(runtime.params, full_name=runtime.fully_qualified_name)
         except BaseException:
             runtime.close()
             raise
-    from payload_id.ros.args import node_options
+    from payload_id.ros.args import node_options, normalize_namespace
 
     options = node_options(argv, node_cls.NAME)
-    node = node_cls(options.params)  # validate before the participant exists
+    node = node_cls(options.params,  # validate before the participant exists
+                    full_name=f"{normalize_namespace(options.namespace)}/{options.node_name}")
     try:
         from payload_id.ros.dds.runtime import DdsRuntime
     except ImportError as exc:  # pragma: no cover - depends on the installation
