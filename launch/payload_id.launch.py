@@ -9,8 +9,10 @@ path (``PathJoinSubstitution`` joins with ``os.path.join``, so an absolute path 
 ``record:=true`` also runs ``ros2 bag record -s mcap`` on the suite topics (in the namespace);
 an empty ``bag_dir`` records to ``payload_id_YYYY_MM_DD-HH_MM_SS`` in the current directory.
 """
+import os
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
@@ -21,6 +23,26 @@ from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.nodes.samples import SUITE_TOPICS
 
 PACKAGE = 'payload_id'
+#: spellings of a boolean launch argument that launch's conditions accept
+#: (launch/conditions/evaluate_condition_expression_impl.py)
+BOOLEANS = ['true', 'false', 'True', 'False', '1', '0']
+
+
+def _true(flag):
+    """'True' when the boolean launch argument ``flag`` is set, else 'False'."""
+    return PythonExpression(["'", flag, "'.lower() in ('true', '1')"])
+
+
+def _check_params_file(context, params_path):
+    """Stop the launch when the params file does not exist: launch_ros would only warn and
+    start both nodes on their built-in defaults (launch_ros/actions/node.py)."""
+    path = params_path.perform(context)
+    if not os.path.isfile(path):
+        shipped = os.path.dirname(path)
+        names = sorted(os.listdir(shipped)) if os.path.isdir(shipped) else []
+        raise RuntimeError(f"params_file {path!r} does not exist (the shipped files: "
+                           f"{', '.join(names) or 'none found'}; or give an absolute path)")
+    return []
 
 
 def _namespace_prefix(namespace):
@@ -56,37 +78,40 @@ def generate_launch_description():
             'namespace', default_value='',
             description='ROS namespace of both nodes and their topics'),
         DeclareLaunchArgument(
-            'use_sim_time', default_value='false', choices=['true', 'false'],
+            'use_sim_time', default_value='false', choices=BOOLEANS,
             description='use /clock for the nodes\' ROS clock'),
         DeclareLaunchArgument(
             'real_time_factor', default_value='1.0',
             description='simulator speed: 1.0 real time, 0 as fast as readers acknowledge '
                         '(overrides the params file)'),
         DeclareLaunchArgument(
-            'record', default_value='false', choices=['true', 'false'],
+            'record', default_value='false', choices=BOOLEANS,
             description='also record the suite topics with ros2 bag record -s mcap'),
         DeclareLaunchArgument(
             'bag_dir', default_value='',
             description='output directory of the recording (must not exist); '
                         'empty: payload_id_<date-time>'),
+        OpaqueFunction(function=_check_params_file, args=[params_path]),
         Node(
             package=PACKAGE, executable='simulator', name='simulator',
             namespace=namespace, output='screen',
             parameters=[params_path, {
-                'use_sim_time': ParameterValue(use_sim_time, value_type=bool),
+                'use_sim_time': ParameterValue(_true(use_sim_time), value_type=bool),
                 'real_time_factor': ParameterValue(real_time_factor, value_type=float),
-                # the identifier (started beside it) must see the first sample: wait for it
-                'wait_for_subscribers': 1,
+                # the identifier started beside it (and the recorder with record:=true) must
+                # see the first sample: wait for them
+                'wait_for_subscribers': ParameterValue(
+                    PythonExpression(["2 if ", _true(record), " else 1"]), value_type=int),
             }]),
         Node(
             package=PACKAGE, executable='identifier', name='identifier',
             namespace=namespace, output='screen',
             parameters=[params_path, {
-                'use_sim_time': ParameterValue(use_sim_time, value_type=bool),
+                'use_sim_time': ParameterValue(_true(use_sim_time), value_type=bool),
             }]),
         ExecuteProcess(
             cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag_output,
                  *_record_topics(namespace)],
             output='screen',
-            condition=IfCondition(record)),
+            condition=IfCondition(_true(record))),
     ])

@@ -1183,6 +1183,14 @@ class ExecuteProcess(Recorded):  # execute_process.py:128-138 (condition: action
         super().__init__(cmd=list(cmd), **kwargs)
 
 
+class OpaqueFunction(Recorded):  # launch/actions/opaque_function.py:49-75
+    def __init__(self, *, function, args=None, kwargs=None, **left_over):
+        super().__init__(function=function, args=list(args or []), kwargs=dict(kwargs or {}))
+
+    def execute(self, ctx):
+        return self.kwargs["function"](ctx, *self.kwargs["args"], **self.kwargs["kwargs"])
+
+
 class Node(Recorded):  # launch_ros/actions/node.py:119-131
     def __init__(self, *, executable, package=None, name=None, namespace=None, exec_name=None,
                  parameters=None, remappings=None, ros_arguments=None, arguments=None,
@@ -1211,6 +1219,7 @@ def launch_description(monkeypatch):
     mods["launch"].LaunchDescription = LaunchDescription
     mods["launch.actions"].DeclareLaunchArgument = DeclareLaunchArgument
     mods["launch.actions"].ExecuteProcess = ExecuteProcess
+    mods["launch.actions"].OpaqueFunction = OpaqueFunction
     mods["launch.conditions"].IfCondition = IfCondition
     for cls in (LaunchConfiguration, PathJoinSubstitution, PythonExpression):
         setattr(mods["launch.substitutions"], cls.__name__, cls)
@@ -1261,12 +1270,38 @@ def test_launch_starts_simulator_and_identifier(launch_description):
             "/opt/ws/install/payload_id/share/payload_id/msg_configs/paper_full_states.yaml"
         assert perform(path_sub, dict(ctx, params_file="/tmp/mine.yaml")) == "/tmp/mine.yaml"
         sim_time = overrides["use_sim_time"]
-        assert sim_time.value_type is bool and perform(sim_time.value, ctx) == "true"
+        assert sim_time.value_type is bool and perform(sim_time.value, ctx) == "True"
+        # launch's conditions accept True / 1 as well: so does every boolean argument here
+        for spelling, value in (("True", "True"), ("1", "True"), ("0", "False"),
+                                ("false", "False")):
+            assert perform(sim_time.value, dict(ctx, use_sim_time=spelling)) == value
     sim = next(n for n in nodes if n.kwargs["executable"] == "simulator")
     rtf = sim.kwargs["parameters"][1]["real_time_factor"]
     assert rtf.value_type is float and perform(rtf.value, ctx) == "0"
-    # the simulator waits for the identifier started beside it, so no sample is missed
-    assert sim.kwargs["parameters"][1]["wait_for_subscribers"] == 1
+    # the simulator waits for the identifier started beside it, and for the recorder when
+    # recording (ros2 bag record subscribes only once it has discovered the topics)
+    wait = sim.kwargs["parameters"][1]["wait_for_subscribers"]
+    assert wait.value_type is int
+    assert [perform(wait.value, dict(ctx, record=r)) for r in ("false", "true", "True")] == \
+        ["1", "2", "2"]
+    choices = {a.args[0]: a.kwargs["choices"] for a in ld.entities
+               if isinstance(a, DeclareLaunchArgument)}
+    assert set(choices["record"]) == set(choices["use_sim_time"]) >= {"true", "True", "1"}
+
+
+def test_launch_stops_on_a_params_file_that_does_not_exist(launch_description, tmp_path):
+    """launch_ros only warns about a missing parameter file and starts the nodes on their
+    built-in defaults; the launch file's check runs before them and stops the launch."""
+    ld = launch_description
+    (check,) = [a for a in ld.entities if isinstance(a, OpaqueFunction)]
+    first_node = next(i for i, a in enumerate(ld.entities) if isinstance(a, Node))
+    assert ld.entities.index(check) < first_node
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("/**:\n  ros__parameters: {}\n")
+    assert check.execute(_launch_ctx(ld, params_file=str(mine))) == []
+    with pytest.raises(RuntimeError, match=r"params_file '.*paper_strain_gauge\.yaml' does not "
+                                           r"exist"):
+        check.execute(_launch_ctx(ld, params_file="paper_strain_gauge.yaml"))
 
 
 @pytest.mark.parametrize("namespace, prefix", [("", ""), ("arm1", "/arm1"), ("/arm1/", "/arm1"),
@@ -1277,8 +1312,9 @@ def test_launch_records_every_suite_topic_when_asked(launch_description, namespa
     cond = rec.kwargs["condition"]
     assert isinstance(cond, IfCondition)
     ctx = _launch_ctx(ld, namespace=namespace, bag_dir="run1")
-    assert perform(cond.predicate_expression, ctx) == "false"  # default: not recording
-    assert perform(cond.predicate_expression, dict(ctx, record="true")) == "true"
+    assert perform(cond.predicate_expression, ctx) == "False"  # default: not recording
+    for spelling in ("true", "True", "1"):
+        assert perform(cond.predicate_expression, dict(ctx, record=spelling)) == "True"
     cmd = [perform(part, ctx) for part in rec.kwargs["cmd"]]
     assert cmd[:7] == ["ros2", "bag", "record", "-s", "mcap", "-o", "run1"]
     expected = sorted(t if t.startswith("/") else f"{prefix}/{t}" for t in TOPIC_TYPES)
