@@ -1067,6 +1067,8 @@ def test_from_args_builds_the_runtime(dds_env):
     (["--ros-args", "-p", "x:=[1, a]"], "one type"),
     (["--ros-args", "-p", "x:=[1"], "not valid YAML"),
     (["--ros-args", "-p", "1x:=1"], "invalid parameter name"),
+    (["--ros-args", "-p", "qos_overrides./joint_states.subscription.depth:=10"],
+     "QoS overrides are not supported"),
     (["--ros-args", "-r", "__node:=bad name"], "invalid node name"),
     (["--ros-args", "-r", "__ns:=/a//b c"], "invalid namespace"),
     (["--ros-args", "-r", "a:="], "empty replacement"),

@@ -215,6 +215,9 @@ def parse_ros_args(argv: Sequence[str]) -> RosArgs:
         elif arg in ("-p", "--param"):
             text = value_of(arg)
             node, name, raw = _split_assignment(text, arg)
+            if name.startswith("qos_overrides."):
+                raise RosArgsError(f"{arg} {text!r}: QoS overrides are not supported: the "
+                                   "suite's topics have fixed QoS (docs/ros2.md, Topics)")
             if not _PARAM_NAME.match(name):
                 raise RosArgsError(f"{arg} {text!r}: invalid parameter name {name!r}")
             sources.append(ParamOverride(name, _parse_value(name, raw), node))
