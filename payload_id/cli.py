@@ -120,8 +120,8 @@ def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
     def pm(v: float, sd: float) -> str:
         return f"{v:10.4f} +- {sd:.3g}" if np.isfinite(v) else "       n/a"
 
-    lines = [f"status   {est.status}  (method {est.method}, order {est.order}, "
-             f"{est.n_samples} samples)"]
+    order = f"order {est.order}, " if est.order else ""
+    lines = [f"status   {est.status}  (method {est.method}, {order}{est.n_samples} samples)"]
     t_m = f"   truth {truth[0]:.4f}" if truth else ""
     t_j = f"   truth {truth[1]:.4f}" if truth else ""
     lines.append(f"mass     {pm(est.mass, est.sd_mass)} kg{t_m}")

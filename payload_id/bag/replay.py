@@ -239,7 +239,8 @@ class LiveComparison:
 
     def summary(self, rtol: float = 1e-12) -> str:
         head = (f"replayed vs live estimates: {len(self.matched)} window(s) matched by stamp, "
-                f"max relative difference {self.max_rel_diff:.3g}")
+                f"max relative difference {self.estimate_rel_diff:.3g} in mass and inertia, "
+                f"{self.covariance_rel_diff:.3g} in the covariance")
         extra = []
         if self.replay_only:
             extra.append(f"{len(self.replay_only)} only in the replay "

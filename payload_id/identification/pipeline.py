@@ -249,6 +249,8 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
     need = max(need_okid, need_era)
     if K < need:
         why = (f"era_alpha + era_beta + 2 = {config.era_alpha} + {config.era_beta} + 2"
+               + ("" if observer else f" (the shortest window of every method, also of "
+                  f"'{config.method}')")
                if need_era >= need_okid else
                f"observer order {p} with {len(config.sensors)} outputs")
         est.flag(ERROR, f"too few samples: {K} < {need} needed for {why}")
