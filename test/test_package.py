@@ -68,3 +68,10 @@ def test_cli_optional_packages_are_in_the_extras_they_name():
                 for k, vals in ast.literal_eval(extras).items()}
     for package, extra in OPTIONAL_PACKAGES.items():
         assert package in declared.get(extra, set()), (package, extra, declared)
+
+
+def test_the_license_file_is_the_license_the_metadata_names():
+    text = (ROOT / "LICENSE").read_text()
+    assert "Apache License" in text and "Version 2.0, January 2004" in text
+    assert 'license="Apache-2.0"' in (ROOT / "setup.py").read_text()
+    assert "<license>Apache-2.0</license>" in (ROOT / "package.xml").read_text()
