@@ -503,11 +503,8 @@ def _summary(result: DemoResult, method: str, args: argparse.Namespace, say: Any
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """``payload-id demo``: 0 on a clean run (also after Ctrl-C), 1 on failure, 2 bad options."""
-    if args.duration <= 0 or args.real_time_factor < 0 or args.noise < 0 or args.timeout <= 0:
-        print("error: --duration and --timeout must be > 0, --real-time-factor and --noise "
-              ">= 0", file=sys.stderr)
-        return 2
+    """``payload-id demo``: 0 on a clean run (also after Ctrl-C), 1 on failure, 2 bad options
+    or a missing extra (the ranges of the numeric options are argparse's, payload_id.arguments)."""
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f"error: --domain-id {args.domain_id} is outside [0, 232]", file=sys.stderr)
         return 2
@@ -522,7 +519,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except ImportError:
         print("error: the demo needs cyclonedds (pip install 'payload_id[dds]'); "
               "`payload-id demo-inprocess` runs without it", file=sys.stderr)
-        return 1
+        return 2
     try:
         result = run_demo(args)
     except Exception as exc:  # noqa: BLE001 - a config error etc.: say it, no traceback

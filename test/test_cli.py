@@ -106,6 +106,8 @@ def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
         assert r.returncode == 2, (args, r.stderr)
         assert "part of the 'bag' extra: pip install 'payload_id[bag]'" in r.stderr, r.stderr
         assert "Traceback" not in r.stderr
+    r = run("demo")  # the same status as the other commands that miss an extra
+    assert r.returncode == 2 and "pip install 'payload_id[dds]'" in r.stderr, r.stderr
     csv = tmp_path / "rec.csv"
     assert run("simulate", str(csv)).returncode == 0 and csv.exists()
     # an installed package that fails inside (here a missing submodule) is a real error, not
