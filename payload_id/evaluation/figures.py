@@ -14,8 +14,9 @@ import numpy as np
 
 DPI = 90
 COLORS = {"paper": "tab:gray", "modal": "tab:orange", "ml": "tab:red", "rls": "tab:blue",
-          "apsa": "tab:green", "batch_ls": "tab:purple"}
-MARKERS = {"paper": "x", "modal": "s", "ml": "o", "rls": "^", "apsa": "v", "batch_ls": "D"}
+          "apsa": "tab:green", "batch_ls": "tab:purple", "frequency": "tab:cyan"}
+MARKERS = {"paper": "x", "modal": "s", "ml": "o", "rls": "^", "apsa": "v", "batch_ls": "D",
+           "frequency": "P"}
 
 
 def _plt():
@@ -35,7 +36,7 @@ def _plt():
 def _save(fig, path) -> Path:
     path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI, pil_kwargs={"optimize": True})
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", pil_kwargs={"optimize": True})
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -159,7 +160,7 @@ def validation(t: np.ndarray, truth: np.ndarray, models: Mapping[str, np.ndarray
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     fig.legend(handles, names, loc="lower center", ncol=2, fontsize=7)
     path = Path(path)
-    fig.savefig(path, dpi=DPI, pil_kwargs={"optimize": True})
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", pil_kwargs={"optimize": True})
     plt.close(fig)
     return path
 
