@@ -293,7 +293,7 @@ def test_forced_response_test_is_calibrated_where_the_forced_part_fixes_the_payl
     """Strain gauges, the sinusoid, 1 % noise, linear plant: the forced responses fix the payload
     better than the frequencies do, so the estimate's own error must not count as a mismatch.
     Over 20 windows the statistic averages its dof (it was 2.0x its dof, and 2 of 20 windows
-    were flagged "nonlinear plant or wrong model?", before the payload was allowed to move
+    were flagged (forced response not reproduced), before the payload was allowed to move
     within its covariance) and never reaches the 1e-4 limit."""
     sensors = strain_gauge_sensors()
     ratios = []

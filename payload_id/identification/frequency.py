@@ -852,7 +852,9 @@ def identify_frequency(window, config) -> Estimate:
     if not res.forced_chi2 <= chi2_limit(res.forced_dof):  # NaN fails too
         est.flag(WARN, f"model mismatch: the linear model with this payload does not reproduce "
                  f"the forced response (chi-square {res.forced_chi2:.3g} on "
-                 f"{res.forced_dof} dof; nonlinear plant or wrong model?)")
+                 f"{res.forced_dof} dof): the estimate is not the data's, whether the method "
+                 f"settled on a wrong solution or the plant is not this linear model "
+                 f"(nonlinear, other parameters); compare with method modal")
     missing = [j for j in range(1, model.n_dof) if j not in res.fit.omegas]
     roots = res.equations.pair_solutions() if missing and res.equations.count == 2 else []
     if len(roots) > 1:
