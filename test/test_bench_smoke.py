@@ -82,13 +82,8 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         assert set(tm) == {"srim_realization", "back_end", "srim_total", "paper_chain",
                            "okid_least_squares", "era_svd", "paper_chain_small_hankel"}
         assert set(sp["chains"]) == {"paper_chain", "paper_chain_small_hankel"}
-        for name, chain in sp["chains"].items():  # noise-free: both identify the payload
-            assert abs(chain["mass_err_pct"]) < 1e-3, chain
-            if name == "paper_chain":
-                assert chain["status"] == "OK", chain
-            else:  # 5 x 8: 3e-8 off, its modes disagree beyond the 1e-9 rounding SD: WARN
-                assert chain["status"] in ("OK", "WARN"), chain
-                assert all("modes' payloads disagree" in r for r in chain["reasons"]), chain
+        for chain in sp["chains"].values():  # noise-free: both variants identify the payload
+            assert chain["status"] == "OK" and abs(chain["mass_err_pct"]) < 1e-3, chain
         assert sp["era"] == [40, 40] and sp["model_order"] == 6
         assert sp["needed_ms"] == pytest.approx(tm["srim_total"] / 3)
         assert sp["left_ms"] == pytest.approx(sp["needed_ms"] - tm["back_end"])

@@ -692,6 +692,9 @@ def test_paper_chain_ok_estimates_are_within_their_sds_at_small_noise():
 
 
 def test_mode_consistency_is_chi_square_of_the_modes_disagreement():
+    """Exact rows with row noise: small; a mode that alone says another payload: large; on
+    consistent rows the 2-dof 1e-4 limit (18.4) is exceeded in about 1.4 % of windows, as the
+    docstring says (each mode's covariance rests on few residual dof)."""
     from payload_id.identification import mode_consistency, payload_equations
 
     model = ManipulatorModel(PAPER_PLANT)
@@ -699,15 +702,22 @@ def test_mode_consistency_is_chi_square_of_the_modes_disagreement():
     exact = {j: payload_equations(model, 1j * omega[j], shapes[:, j].astype(complex))
              for j in (1, 2)}
     rng = np.random.default_rng(0)
-    rows = []
-    for j in (1, 2):   # the exact modes' rows, plus row noise of 1e-6 relative
-        xi, d = exact[j]
-        rows.append((xi, d + 1e-6 * np.abs(d).max() * rng.standard_normal(d.size)))
-    chi2, dof = mode_consistency([r[0] for r in rows], [r[1] for r in rows])
-    assert dof == 2 and chi2 < 18.4
-    xi2, d2 = exact[2]
+
+    def noisy(rel):
+        return [(xi, d + rel * np.abs(d).max() * rng.standard_normal(d.size))
+                for xi, d in (exact[1], exact[2])]
+
+    chis = []
+    for _ in range(3000):
+        rows = noisy(1e-6)
+        chis.append(mode_consistency([r[0] for r in rows], [r[1] for r in rows])[0])
+    assert 0.005 < np.mean(np.array(chis) > 18.42) < 0.03
+    rows = noisy(1e-6)
+    chi2, dof, spread = mode_consistency([r[0] for r in rows], [r[1] for r in rows])
+    assert dof == 2 and 0 < spread < 1e-4
+    xi2 = exact[2][0]
     bent = xi2 @ np.array([110.0, 220.0])   # mode 2 alone says 110 kg, 220 kg m^2
-    chi2_bad, _ = mode_consistency([rows[0][0], xi2], [rows[0][1], bent])
-    assert chi2_bad > 1e3
-    assert mode_consistency([rows[0][0]], [rows[0][1]]) == (pytest.approx(float("nan"),
-                                                                           nan_ok=True), 0)
+    chi2_bad, _, spread_bad = mode_consistency([rows[0][0], xi2], [rows[0][1], bent])
+    assert chi2_bad > 1e3 and 0.04 < spread_bad < 0.1
+    one = mode_consistency([rows[0][0]], [rows[0][1]])
+    assert one[1] == 0 and math.isnan(one[0]) and math.isnan(one[2])

@@ -65,27 +65,42 @@ def solve_payload(xi: np.ndarray, delta: np.ndarray) -> PayloadFit:
                       float(np.sqrt(np.mean(resid**2))), int(rank))
 
 
-def mode_consistency(xi_rows: list[np.ndarray], d_rows: list[np.ndarray]) -> tuple[float, int]:
-    """(chi-square, dof): do the modes agree on the payload? Each mode's own rows (Eq. 52-53
-    for that mode alone) give a solution w_j with its residual covariance C_j (plus the
-    rounding floor :data:`~payload_id.identification.estimate.ROUNDING_RELATIVE_SD`); the
+#: relative spread of the modes' payloads below which they agree whatever the statistic says:
+#: noise-free windows are identified to 1e-10 .. 3e-8 (a 5 x 8 Hankel matrix), where the
+#: residuals, and so the per-mode covariances, are rounding
+MODE_AGREEMENT_FLOOR = 1e-6
+
+
+def mode_consistency(xi_rows: list[np.ndarray], d_rows: list[np.ndarray]
+                     ) -> tuple[float, int, float]:
+    """(chi-square, dof, spread): do the modes agree on the payload? Each mode's own rows
+    (Eq. 52-53 for that mode alone) give a solution w_j with its residual covariance C_j (plus
+    the rounding floor :data:`~payload_id.identification.estimate.ROUNDING_RELATIVE_SD`); the
     statistic is sum_j (w_j - w)^T C_j^-1 (w_j - w) about their weighted mean w, on
-    2 (n_modes - 1) dof (for two modes d^T (C_1 + C_2)^-1 d, d = w_1 - w_2). The stacked fit's
+    2 (n_modes - 1) dof (for two modes d^T (C_1 + C_2)^-1 d, d = w_1 - w_2); ``spread`` is the
+    largest relative difference of a mode's mass or inertia from w. The stacked fit's
     covariance (:func:`solve_payload`) sees only the residual of the rows, not how far apart
     the modes' payloads are, so it is too small when the identified mode shapes are off.
-    (nan, 0) with fewer than two modes or a mode that alone does not determine both
-    parameters."""
+
+    Each C_j rests on few residual dof (2N rows, 2 unknowns), so the statistic has heavier
+    tails than chi-square: on exact rows with independent Gaussian errors, 20000 draws
+    exceeded the chi-square 1e-4 limit (18.4 for 2 dof) in 1.4 % of the cases. Chow's F test,
+    which pools one variance over the modes, is exact there but misses most of the windows
+    that matter (at 1e-4 noise, OK estimates 5-12 % off): the modes' rows differ in scale by
+    the ratio of their eigenvalues squared. (nan, 0, nan) with fewer than two modes or a mode
+    that alone does not determine both parameters."""
     if len(xi_rows) < 2:
-        return math.nan, 0
+        return math.nan, 0, math.nan
     ws, infos = [], []
     for xi, d in zip(xi_rows, d_rows):
         fit = solve_payload(xi, d)
         if fit.rank < 2 or not np.all(np.isfinite(fit.covariance)):
-            return math.nan, 0
+            return math.nan, 0, math.nan
         w = np.array([fit.mass, fit.inertia])
         cov = fit.covariance + np.diag((ROUNDING_RELATIVE_SD * np.abs(w)) ** 2)
         ws.append(w)
         infos.append(inverse_information(cov))
     mean = np.linalg.solve(sum(infos), sum(i @ w for i, w in zip(infos, ws)))
     chi2 = float(sum((w - mean) @ i @ (w - mean) for i, w in zip(infos, ws)))
-    return chi2, 2 * (len(ws) - 1)
+    spread = float(max(np.max(np.abs(w - mean) / np.abs(mean)) for w in ws))
+    return chi2, 2 * (len(ws) - 1), spread

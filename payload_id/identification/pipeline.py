@@ -16,7 +16,8 @@ from payload_id.identification.era import EraResult, era, select_order
 from payload_id.identification.estimate import ERROR, WARN, Estimate, IdentificationError, chi2_limit
 from payload_id.identification.modal import extract_modes
 from payload_id.identification.okid import OkidResult, okid
-from payload_id.identification.payload import mode_consistency, payload_equations, solve_payload
+from payload_id.identification.payload import (MODE_AGREEMENT_FLOOR, mode_consistency,
+                                               payload_equations, solve_payload)
 from payload_id.model.manipulator import ManipulatorModel, cached_model
 from payload_id.model.parameters import PlantParameters
 from payload_id.model.sensors import SensorSet
@@ -439,13 +440,14 @@ def identify(window: Window, config: IdentifierConfig) -> Estimate:
     if est.status == ERROR:
         return est
     # the modes must agree on the payload: the SDs above do not see it when they do not
-    chi2, dof = mode_consistency(xi_rows, d_rows)
+    chi2, dof, spread = mode_consistency(xi_rows, d_rows)
     if dof:
         est.quality["mode_consistency_chi2"] = chi2
-        if chi2 > chi2_limit(dof):
-            est.flag(WARN, f"model mismatch or noise: the modes' payloads disagree (chi-square "
-                     f"{chi2:.3g} on {dof} dof, limit {chi2_limit(dof):.3g}): the error is "
-                     "larger than the SDs say")
+        est.quality["mode_consistency_spread"] = spread
+        if chi2 > chi2_limit(dof) and spread > MODE_AGREEMENT_FLOOR:
+            est.flag(WARN, f"model mismatch or noise: the modes' payloads disagree by up to "
+                     f"{100 * spread:.3g} % (chi-square {chi2:.3g} on {dof} dof, limit "
+                     f"{chi2_limit(dof):.3g}): the error is larger than the SDs say")
     # physical consistency: the model with the estimate must reproduce the identified frequencies
     pred = model.natural_frequencies_at(fit.mass, fit.inertia)[1:]
     mism = [abs(m.omega - pred[np.argmin(np.abs(pred - m.omega))]) / m.omega for m in flexible]
