@@ -109,6 +109,8 @@ def test_bags_doc_example_replays_a_bag_equal_to_its_live_estimates(tmp_path) ->
     assert len(res.windows) == 4 and all(w.status == "OK" for w in res.windows)
     cmp = res.compare_live()
     assert cmp.live_stack, "the reference bag states the live identifier's numerical stack"
+    # its statuses carry the name identifiers used before naming them after the node
+    assert cmp.statuses_compared == 4 and cmp.covariances_compared == 4
     expected = "equal" if cmp.live_stack == cmp.replay_stack else "rounding"
     assert cmp.verdict() == expected, cmp.summary()
     assert (tmp_path / "windows.json").is_file()

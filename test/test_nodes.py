@@ -444,7 +444,7 @@ def test_epoch_stamps_at_4_khz_identify_as_stamps_from_zero():
 def test_diagnostics_are_named_after_the_node_as_diagnostic_updater_names_them(plain_run):
     """/diagnostics is global: two identifiers in /arm1 and /arm2 must not publish one status
     name (diagnostics tools key their entries by it). Named as diagnostic_updater names a
-    node's statuses: the node's name (here fully qualified, without the leading slash)."""
+    node's statuses with use_fqn: "<fully qualified node name>: <task>"."""
     from payload_id.nodes.identifier import diagnostic_status_name
 
     names = {}
@@ -454,7 +454,7 @@ def test_diagnostics_are_named_after_the_node_as_diagnostic_updater_names_them(p
                  if p.topic == TOPIC_DIAGNOSTICS]
         assert diags and len({d.name for d in diags}) == 1
         names[full] = diags[0].name
-    assert names == {None: "identifier: payload estimate",
-                     "/arm1/identifier": "arm1/identifier: payload estimate",
-                     "/arm2/id2": "arm2/id2: payload estimate"}
+    assert names == {None: "/identifier: payload estimate",
+                     "/arm1/identifier": "/arm1/identifier: payload estimate",
+                     "/arm2/id2": "/arm2/id2: payload estimate"}
     assert diagnostic_status_name("/identifier") == names[None]

@@ -8,6 +8,7 @@ bags written in process from the simulator node's own samples.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import signal
@@ -412,7 +413,11 @@ def test_replay_of_a_rosbags_writer_bag_and_a_namespaced_bag(samples: dict,
     res = replay(ros2)
     assert [(w.stamp_ns, w.mass, w.inertia) for w in res.windows] == [
         (1_800_000_000, samples["estimate"].mass, samples["estimate"].inertia)]
-    ns_bag = write_bag(tmp_path / "ns", samples, namespace="/arm1")
+    # the live identifier in /arm1 named its status after itself
+    renamed = [(stamp, dataclasses.replace(o, sample=dataclasses.replace(
+        o.sample, name="/arm1/identifier: payload estimate")) if o.topic == "/diagnostics"
+        else o) for stamp, o in samples["outputs"]]
+    ns_bag = write_bag(tmp_path / "ns", {**samples, "outputs": renamed}, namespace="/arm1")
     with pytest.raises(BagError, match=r"no topic /joint_states.*--namespace /arm1.*"
                                        r"/arm1/link_states \(sensor_msgs/msg/JointState"):
         replay(ns_bag)
@@ -420,7 +425,13 @@ def test_replay_of_a_rosbags_writer_bag_and_a_namespaced_bag(samples: dict,
     assert res_ns.topics == {"joint_states": "/arm1/joint_states",
                              "link_states": "/arm1/link_states"}
     assert [w.mass for w in res_ns.windows] == [w.mass for w in res.windows]
-    assert res_ns.compare_live().equal()
+    cmp = res_ns.compare_live()
+    assert cmp.equal() and cmp.statuses_compared == 1 and cmp.covariances_compared == 1
+    assert "statuses not compared" not in cmp.summary()
+    # a status of another node (here the root identifier's, in the /arm1 bag) is not /arm1's
+    other = write_bag(tmp_path / "ns_other", samples, namespace="/arm1")
+    cmp = replay(other, namespace="arm1").compare_live()
+    assert cmp.statuses_compared == 0 and "statuses not compared" in cmp.summary()
 
 
 def test_bad_bags(samples: dict, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

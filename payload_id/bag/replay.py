@@ -202,6 +202,10 @@ class LiveComparison:
     replay_method: str = ""
     live_stack: tuple[tuple[str, str], ...] = ()
     replay_stack: tuple[tuple[str, str], ...] = ()
+    #: matched windows whose live covariance / live diagnostic status the bag holds (a bag
+    #: recorded without payload/covariance or /diagnostics compares the estimates alone)
+    covariances_compared: int = 0
+    statuses_compared: int = 0
 
     @property
     def max_rel_diff(self) -> float:
@@ -238,10 +242,14 @@ class LiveComparison:
                 if live[k] != mine.get(k)]
 
     def summary(self, rtol: float = 1e-12) -> str:
+        cov = (f"{self.covariance_rel_diff:.3g} in the covariance" if self.covariances_compared
+               else "no live covariance in the bag")
         head = (f"replayed vs live estimates: {len(self.matched)} window(s) matched by stamp, "
                 f"max relative difference {self.estimate_rel_diff:.3g} in mass and inertia, "
-                f"{self.covariance_rel_diff:.3g} in the covariance")
+                f"{cov}")
         extra = []
+        if self.matched and not self.statuses_compared:
+            extra.append("no live window status in /diagnostics (statuses not compared)")
         if self.replay_only:
             extra.append(f"{len(self.replay_only)} only in the replay "
                          f"({_stamps(self.replay_only)})")
@@ -355,21 +363,24 @@ class ReplayResult:
         mine = {w.stamp_ns: w for w in self.estimates}
         matched = sorted(set(live) & set(mine))
         worst_est = worst_cov = 0.0
+        n_cov = 0
         for s in matched:
             a, b = mine[s], live[s]
             worst_est = max(worst_est, _rel(a.mass, b.mass), _rel(a.inertia, b.inertia))
             if b.covariance is not None:
+                n_cov += 1
                 for x, y in zip(a.covariance.ravel().tolist(), b.covariance):
                     worst_cov = max(worst_cov, _rel(x, y))
         status = {w.stamp_ns: w.status for w in self.windows}
-        mismatch = sorted(s for s, st in self.live_status.items()
-                          if s in status and status[s] != st)
+        compared = [s for s in self.live_status if s in status]
+        mismatch = sorted(s for s in compared if status[s] != self.live_status[s])
         live_stack = tuple((k.removeprefix(STACK_KEY_PREFIX), v)
                            for k, v in self.live_final.items() if k.startswith(STACK_KEY_PREFIX))
         return LiveComparison(tuple(matched), tuple(sorted(set(mine) - set(live))),
                               tuple(sorted(set(live) - set(mine))), worst_est, worst_cov,
                               tuple(mismatch), tuple(sorted(self.live_methods)), self.method,
-                              live_stack, tuple(numerical_stack().items()))
+                              live_stack, tuple(numerical_stack().items()), n_cov,
+                              len(compared))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN/inf -> None)."""
@@ -531,6 +542,7 @@ def replay(bag_path: str | Path, params: Mapping[str, Any] | None = None, *,
     :class:`BagError` for a file that is not a bag or lacks the measurement topics, and
     :class:`payload_id.nodes.params.ParameterError` for invalid parameters.
     """
+    from payload_id.config import fully_qualified_name
     from payload_id.nodes.identifier import IdentifierNode
     from payload_id.ros.args import normalize_namespace
     from payload_id.threads import single_blas_thread
@@ -540,7 +552,7 @@ def replay(bag_path: str | Path, params: Mapping[str, Any] | None = None, *,
     ns = normalize_namespace(namespace)
     raw = identifier_params(params_file, params, method=method, namespace=ns)
     # invalid parameters fail before the bag is read; named as the live node in namespace ns
-    node = IdentifierNode(raw, full_name=f"{ns}/{IdentifierNode.NAME}")
+    node = IdentifierNode(raw, full_name=fully_qualified_name(IdentifierNode.NAME, ns))
     joint = absolute_topic(TOPIC_JOINT_STATES, ns or "/")
     link = absolute_topic(TOPIC_LINK_STATES, ns or "/")
     t0 = time.perf_counter()  # the replay's wall time includes opening (indexing) the bag
@@ -594,7 +606,12 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
          est_topic: str | None, cov_topic: str | None, diag_topic: str | None,
          window: int, result: ReplayResult, fast: bool = True) -> None:
     """``fast``: decode the measurements with the fixed-layout codec (the bag's JointState
-    schema is Humble's), else with the bag's schema (rosbags)."""
+    schema is Humble's), else with the bag's schema (rosbags). The live identifier's statuses
+    are those named as the replaying node's (:func:`diagnostic_status_name`), or as bags
+    recorded before that naming named them (:data:`LEGACY_STATUS_NAME`)."""
+    from payload_id.nodes.identifier import LEGACY_STATUS_NAME
+
+    status_names = {node.status_name, LEGACY_STATUS_NAME}
     slots = {joint: 0, link: 1}
     rel = (TOPIC_JOINT_STATES, TOPIC_LINK_STATES)
     # Reorder buffer: collect up to 2 * window messages, sort (timsort: linear on the nearly
@@ -708,7 +725,7 @@ def _run(node: Any, messages: Iterator[BagMessage], joint: str, link: str,
         elif msg.topic == diag_topic:
             s = _side_sample(msg, result)
             for d in s if isinstance(s, tuple) else ():
-                if d.name != node.status_name:
+                if d.name not in status_names:
                     continue
                 values = dict(d.values)
                 if values.get("final") == "true":

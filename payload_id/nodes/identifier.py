@@ -175,13 +175,16 @@ class IdentifierNode:
                                        + IDENTIFICATION_PARAMETERS + TIME_PARAMETERS
                                        + IDENTIFIER_OWN_PARAMETERS)
     OUTPUT_TOPICS = (TOPIC_ESTIMATE, TOPIC_COVARIANCE, TOPIC_EIGENVALUES, TOPIC_DIAGNOSTICS)
+    #: the runtime passes the node's fully qualified name (``full_name``): its status is
+    #: named after it
+    NAMED = True
 
     def __init__(self, params: Mapping[str, Any] | None = None, full_name: str | None = None):
         p = resolve(self.PARAMETERS, dict(params or {}))
         self.params = p
         #: the node's fully qualified ROS name (``/arm1/identifier``); its /diagnostics status
-        #: is named after it, as diagnostic_updater names a node's statuses, so that
-        #: identifiers in several namespaces are separate entries on the one global topic
+        #: is named after it (:func:`diagnostic_status_name`), so that identifiers in several
+        #: namespaces are separate entries on the one global topic
         self.full_name = full_name or "/" + self.NAME
         self.status_name = diagnostic_status_name(self.full_name)
         self.config: IdentifierConfig = identifier_config_from_params(p)
@@ -602,10 +605,16 @@ class IdentifierNode:
                                 message, HARDWARE_ID, tuple(seen.items()))
 
 
+#: the status names of bags recorded before the identifier named its status after its fully
+#: qualified name: the bare node name (what diagnostic_updater uses by default)
+LEGACY_STATUS_NAME = "identifier: payload estimate"
+
+
 def diagnostic_status_name(full_name: str) -> str:
-    """``"identifier: payload estimate"`` for ``/identifier``, ``"arm1/identifier: payload
-    estimate"`` for ``/arm1/identifier``: the node's name without the leading slash."""
-    return f"{full_name.strip('/')}: payload estimate"
+    """``"/arm1/identifier: payload estimate"`` for ``/arm1/identifier``: diagnostic_updater's
+    naming with its ``use_fqn`` option (``<fully qualified node name>: <task>``), the form that
+    keeps identifiers in several namespaces apart on the global ``/diagnostics``."""
+    return f"{full_name}: payload estimate"
 
 
 def _slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:

@@ -249,10 +249,9 @@ class SimulatorNode:
                                        + TIME_PARAMETERS + SIMULATOR_OWN_PARAMETERS)
     OUTPUT_TOPICS = (TOPIC_JOINT_STATES, TOPIC_LINK_STATES, TOPIC_TRUTH)
 
-    def __init__(self, params: Mapping[str, Any] | None = None, full_name: str | None = None):
+    def __init__(self, params: Mapping[str, Any] | None = None):
         p = resolve(self.PARAMETERS, dict(params or {}))
         self.params = p
-        self.full_name = full_name or "/" + self.NAME  # the fully qualified ROS name
         self.plant_params: PlantParameters = plant_from_params(p)
         self.sensors: SensorSet = sensors_from_params(p, self.plant_params)
         self.excitation = excitation_from_params(p)

@@ -110,6 +110,14 @@ def confine_rclpy_to_loopback(env: dict[str, str] | None = None) -> str:
     return "ROS_LOCALHOST_ONLY=1"
 
 
+def _node(node_cls: type, params: Any, full_name: str) -> Any:
+    """The node logic from its parameters; a class that names what it reports after the node
+    (``NAMED``: the identifier's /diagnostics status) also gets its fully qualified name."""
+    if getattr(node_cls, "NAMED", False):
+        return node_cls(params, full_name=full_name)
+    return node_cls(params)
+
+
 def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
                   ) -> tuple[Any, Any]:
     """(runtime, node): the node is built from the runtime's parameters, before any DDS
@@ -122,15 +130,16 @@ def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
         runtime = RclpyRuntime(node_cls.NAME, node_cls.PARAMETERS,
                                args=[sys.argv[0] if sys.argv else node_cls.NAME] + argv)
         try:
-            return runtime, node_cls(runtime.params, full_name=runtime.fully_qualified_name)
+            return runtime, _node(node_cls, runtime.params, runtime.fully_qualified_name)
         except BaseException:
             runtime.close()
             raise
-    from payload_id.ros.args import node_options, normalize_namespace
+    from payload_id.config import fully_qualified_name
+    from payload_id.ros.args import node_options
 
     options = node_options(argv, node_cls.NAME)
-    node = node_cls(options.params,  # validate before the participant exists
-                    full_name=f"{normalize_namespace(options.namespace)}/{options.node_name}")
+    node = _node(node_cls, options.params,  # validate before the participant exists
+                 fully_qualified_name(options.node_name, options.namespace))
     try:
         from payload_id.ros.dds.runtime import DdsRuntime
     except ImportError as exc:  # pragma: no cover - depends on the installation
