@@ -23,8 +23,8 @@ from payload_id.config import DEFAULT_MSG_CONFIG
 from payload_id.nodes.samples import SUITE_TOPICS
 
 PACKAGE = 'payload_id'
-#: spellings of a boolean launch argument that launch's conditions accept
-#: (launch/conditions/evaluate_condition_expression_impl.py)
+#: the spellings of a boolean launch argument accepted here (launch's conditions lower-case
+#: theirs and take true/false/1/0, launch/conditions/evaluate_condition_expression_impl.py)
 BOOLEANS = ['true', 'false', 'True', 'False', '1', '0']
 
 
@@ -33,15 +33,16 @@ def _true(flag):
     return PythonExpression(["'", flag, "'.lower() in ('true', '1')"])
 
 
-def _check_params_file(context, params_path):
+def _check_params_file(context, params_path, shipped_dir):
     """Stop the launch when the params file does not exist: launch_ros would only warn and
     start both nodes on their built-in defaults (launch_ros/actions/node.py)."""
     path = params_path.perform(context)
     if not os.path.isfile(path):
-        shipped = os.path.dirname(path)
+        shipped = shipped_dir.perform(context)
         names = sorted(os.listdir(shipped)) if os.path.isdir(shipped) else []
-        raise RuntimeError(f"params_file {path!r} does not exist (the shipped files: "
-                           f"{', '.join(names) or 'none found'}; or give an absolute path)")
+        raise RuntimeError(f"params_file {path!r} does not exist (the shipped files in "
+                           f"{shipped}: {', '.join(names) or 'none found'}; or give an "
+                           "absolute path)")
     return []
 
 
@@ -66,6 +67,7 @@ def generate_launch_description():
     bag_dir = LaunchConfiguration('bag_dir')
     real_time_factor = LaunchConfiguration('real_time_factor')
 
+    shipped_dir = PathJoinSubstitution([FindPackageShare(PACKAGE), 'msg_configs'])
     params_path = PathJoinSubstitution([FindPackageShare(PACKAGE), 'msg_configs', params_file])
     bag_output = PythonExpression([
         "'", bag_dir, "' or 'payload_id_' + __import__('time').strftime('%Y_%m_%d-%H_%M_%S')"])
@@ -79,7 +81,8 @@ def generate_launch_description():
             description='ROS namespace of both nodes and their topics'),
         DeclareLaunchArgument(
             'use_sim_time', default_value='false', choices=BOOLEANS,
-            description='use /clock for the nodes\' ROS clock'),
+            description='passed to both nodes for tools that expect it (their stamps are '
+                        'simulation time; nothing here publishes /clock)'),
         DeclareLaunchArgument(
             'real_time_factor', default_value='1.0',
             description='simulator speed: 1.0 real time, 0 as fast as readers acknowledge '
@@ -91,7 +94,7 @@ def generate_launch_description():
             'bag_dir', default_value='',
             description='output directory of the recording (must not exist); '
                         'empty: payload_id_<date-time>'),
-        OpaqueFunction(function=_check_params_file, args=[params_path]),
+        OpaqueFunction(function=_check_params_file, args=[params_path, shipped_dir]),
         Node(
             package=PACKAGE, executable='simulator', name='simulator',
             namespace=namespace, output='screen',

@@ -20,6 +20,11 @@ def _number(text: str, kind: type) -> float | int:
     return value
 
 
+def finite_float(text: str) -> float:
+    """Any finite number (a time that may be negative to mean never)."""
+    return float(_number(text, float))
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0 (a duration, a time step, a mass)."""
     value = _number(text, float)
@@ -52,4 +57,5 @@ def nonnegative_int(text: str) -> int:
     return int(value)
 
 
-__all__ = ["nonnegative_float", "nonnegative_int", "positive_float", "positive_int"]
+__all__ = ["finite_float", "nonnegative_float", "nonnegative_int", "positive_float",
+           "positive_int"]

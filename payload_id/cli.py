@@ -21,6 +21,8 @@ import numpy as np
 from payload_id.arguments import nonnegative_float, nonnegative_int, positive_float, positive_int
 from payload_id.outputs import output_problem
 
+#: exit status when stdout's reader went away (128 + SIGPIPE, as a shell reports it)
+EXIT_BROKEN_PIPE = 141
 #: length [s] of a simulated record when neither --duration nor the params file gives one
 DEFAULT_RECORD_S = 1.8
 
@@ -79,26 +81,26 @@ def _read_data(path: Path) -> dict[str, np.ndarray]:
     return data
 
 
-#: relative difference of the record's median time step from 1 / sample_rate that is an error
-SAMPLE_RATE_RTOL = 1e-3
-
-
 def check_sample_rate(path: str | Path, t: np.ndarray, rate: float, source: str) -> None:
-    """Raise :class:`DataFileError` when the median step of the time column ``t`` [s] is not
-    1 / ``rate`` (to :data:`SAMPLE_RATE_RTOL`): a time column in other units (ms), or a record
-    made at another rate than the parameters say. Uneven steps are left to the
-    identification's own check, which says where they are."""
-    steps = np.diff(np.asarray(t, dtype=float))
-    if steps.size == 0 or not np.all(np.isfinite(steps)):
+    """Raise :class:`DataFileError` when the time column ``t`` [s] does not step by 1 /
+    ``rate`` (its mean interval, the span over the steps, within the identifier node's
+    tolerance :data:`~payload_id.identification.pipeline.STAMP_STEP_TOLERANCE`): a time
+    column in other units (ms), or a record made at another rate than the parameters say.
+    Uneven steps are left to the identification's own check, which says where they are."""
+    from payload_id.identification.pipeline import STAMP_STEP_TOLERANCE, sample_interval
+
+    t = np.asarray(t, dtype=float)
+    if t.size < 2 or not np.all(np.isfinite(t)):
         return  # too short or not finite: the identification says so, with the details
-    step = float(np.median(steps))
-    if abs(step * rate - 1.0) > SAMPLE_RATE_RTOL:
-        seen = f"{1.0 / step:.6g} Hz" if step > 0 else "not increasing"
+    step = sample_interval(t)
+    if not step > 0:
+        raise DataFileError(f"{path}: the time column t does not increase (from {t[0]:.9g} to "
+                            f"{t[-1]:.9g} s)")
+    if abs(step * rate - 1.0) > STAMP_STEP_TOLERANCE:
         raise DataFileError(
-            f"{path}: the time column t steps by {step:.6g} s ({seen}), but {source} is "
-            f"{rate:g} Hz, a step of {1.0 / rate:.6g} s; t must be in seconds (if the record "
-            f"is right, give --sample-rate {1.0 / step:.6g})" if step > 0 else
-            f"{path}: the time column t is {seen} (median step {step:.6g} s)")
+            f"{path}: the time column t steps by {step:.6g} s ({1.0 / step:.6g} Hz), but "
+            f"{source} is {rate:g} Hz, a step of {1.0 / rate:.6g} s; t must be in seconds (if "
+            f"the record is right, give --sample-rate {1.0 / step:.6g})")
 
 
 def save_data(path: str | Path, t: np.ndarray, tau: np.ndarray, channels: dict[str, np.ndarray]) -> None:
@@ -166,13 +168,15 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except IdentificationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(_format_estimate(est))
-    if args.json:
+    if args.json:  # first: a reader of stdout that goes away must not lose it
         try:
             Path(args.json).write_text(json.dumps(est.to_dict(), indent=2))
         except OSError as exc:
+            print(_format_estimate(est))
             print(f"error: cannot write {args.json}: {exc}", file=sys.stderr)
             return 1
+    print(_format_estimate(est))
+    if args.json:
         print(f"wrote {args.json}")
     return 0 if est.status != "ERROR" else 1
 
@@ -363,12 +367,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sample time [s] (default: 1 / sample_rate, 0.001)")
     s.add_argument("--noise", type=nonnegative_float, default=None,
                    help="noise SD as a fraction of each channel's RMS over the record "
-                        "(default: noise_level, 0)")
+                        "(default: noise_level, 0; the simulator node takes the RMS of one "
+                        "noise-free excitation period instead, so the same level gives it "
+                        "other noise SDs)")
     s.add_argument("--seed", type=nonnegative_int, default=None,
                    help="seed of the noise and the PRBS (default: seed, 0)")
-    s.add_argument("--mass", type=positive_float, default=None,
+    s.add_argument("--mass", type=nonnegative_float, default=None,
                    help="payload mass [kg] (default: payload.mass, 100)")
-    s.add_argument("--inertia", type=positive_float, default=None,
+    s.add_argument("--inertia", type=nonnegative_float, default=None,
                    help="payload inertia [kg m^2] (default: payload.inertia, 200)")
     plant = s.add_mutually_exclusive_group()
     plant.add_argument("--nonlinear", action="store_true",
@@ -444,11 +450,12 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except BrokenPipeError:
         # the reader of stdout went away (payload-id identify ... | head): stop quietly, and
-        # keep Python from failing again on flushing the closed stdout at exit
+        # keep Python from failing again on flushing the closed stdout at exit; the status a
+        # shell reports for a process ended by SIGPIPE (128 + 13), not one of the commands'
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
+        return EXIT_BROKEN_PIPE
     except ModuleNotFoundError as exc:
         advice = missing_extra(exc)
         if advice is None:

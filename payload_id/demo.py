@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from payload_id.arguments import nonnegative_float, nonnegative_int, positive_float
+from payload_id.arguments import finite_float, nonnegative_float, nonnegative_int, positive_float
 from payload_id.ros.processes import node_env, param_args, simulator_stop, start_node, stop_process
 
 __all__ = ["DemoResult", "default_method", "register", "run_demo"]
@@ -77,14 +77,14 @@ def register(subparsers: Any) -> None:
                     "built-in DDS runtime on the loopback interface; every estimate is printed "
                     "beside the truth with its uncertainty and status. About 10 s.")
     p.add_argument("--duration", type=positive_float, default=20.0, help="simulated time [s] (20)")
-    p.add_argument("--change-at", type=float, default=10.0,
+    p.add_argument("--change-at", type=finite_float, default=10.0,
                    help="time [s] at which the payload changes (10; < 0: never)")
-    p.add_argument("--mass", type=positive_float, default=None,
+    p.add_argument("--mass", type=nonnegative_float, default=None,
                    help="initial payload mass [kg] (params file: 100)")
-    p.add_argument("--inertia", type=positive_float, default=None,
+    p.add_argument("--inertia", type=nonnegative_float, default=None,
                    help="initial payload inertia [kg m^2] (params file: 200)")
-    p.add_argument("--new-mass", type=positive_float, default=150.0, help="mass after the change (150)")
-    p.add_argument("--new-inertia", type=positive_float, default=300.0,
+    p.add_argument("--new-mass", type=nonnegative_float, default=150.0, help="mass after the change (150)")
+    p.add_argument("--new-inertia", type=nonnegative_float, default=300.0,
                    help="inertia after the change (300)")
     p.add_argument("--noise", type=nonnegative_float, default=0.05,
                    help="measurement noise SD as a fraction of each channel's RMS (0.05)")

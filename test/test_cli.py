@@ -121,31 +121,43 @@ def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
     assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
 
 
-@pytest.mark.parametrize("argv", [
-    ["simulate", "r.csv", "--duration", "-1"], ["simulate", "r.csv", "--dt", "0"],
-    ["simulate", "r.csv", "--noise", "-0.05"], ["simulate", "r.csv", "--seed", "-3"],
-    ["simulate", "r.csv", "--mass", "0"], ["simulate", "r.csv", "--dt", "nan"],
-    ["simulate", "r.csv", "--linear", "--nonlinear"],
-    ["identify", "r.csv", "--method", "foo"], ["identify", "r.csv", "--sample-rate", "0"],
-    ["sensitivity", "--seeds", "0"], ["sensitivity", "--method", "foo"],
-    ["demo-inprocess", "--noise", "-1"],
-    ["accuracy", "--seeds", "0"], ["accuracy", "--noise", "-0.1"],
-    ["reproduce", "--runs", "0"], ["reproduce", "--seed", "-1"],
-    ["demo", "--duration", "0"], ["demo", "--real-time-factor", "-1"], ["demo", "--mass", "-5"],
-    ["record", "out", "--duration", "0"],
-    ["bench", "--repeats", "0"], ["bench", "--blas-threads", "-1"]])
-def test_out_of_range_options_are_usage_errors_before_any_work(argv, tmp_path, monkeypatch,
-                                                               capsys):
+@pytest.mark.parametrize("argv,text", [
+    (["simulate", "r.csv", "--duration", "-1"], "--duration: -1 is not a number > 0"),
+    (["simulate", "r.csv", "--dt", "0"], "--dt: 0 is not a number > 0"),
+    (["simulate", "r.csv", "--noise", "-0.05"], "--noise: -0.05 is not a number >= 0"),
+    (["simulate", "r.csv", "--seed", "-3"], "--seed: -3 is not an integer >= 0"),
+    (["simulate", "r.csv", "--mass", "-1"], "--mass: -1 is not a number >= 0"),
+    (["simulate", "r.csv", "--dt", "nan"], "--dt: 'nan' is not a finite number"),
+    (["simulate", "r.csv", "--seed", "1.5"], "--seed: '1.5' is not an integer"),
+    (["simulate", "r.csv", "--linear", "--nonlinear"], "not allowed with argument"),
+    (["identify", "r.csv", "--method", "foo"], "--method: invalid choice: 'foo'"),
+    (["identify", "r.csv", "--sample-rate", "0"], "--sample-rate: 0 is not a number > 0"),
+    (["sensitivity", "--seeds", "0"], "--seeds: 0 is not an integer >= 1"),
+    (["sensitivity", "--method", "foo"], "--method: invalid choice: 'foo'"),
+    (["demo-inprocess", "--noise", "-1"], "--noise: -1 is not a number >= 0"),
+    (["accuracy", "--seeds", "0"], "--seeds: 0 is not an integer >= 1"),
+    (["accuracy", "--noise", "-0.1"], "--noise: -0.1 is not a number >= 0"),
+    (["reproduce", "--runs", "0"], "--runs: 0 is not an integer >= 1"),
+    (["reproduce", "--seed", "-1"], "--seed: -1 is not an integer >= 0"),
+    (["demo", "--duration", "0"], "--duration: 0 is not a number > 0"),
+    (["demo", "--real-time-factor", "-1"], "--real-time-factor: -1 is not a number >= 0"),
+    (["demo", "--mass", "-5"], "--mass: -5 is not a number >= 0"),
+    (["demo", "--change-at", "inf"], "--change-at: 'inf' is not a finite number"),
+    (["record", "out", "--duration", "0"], "--duration: 0 is not a number > 0"),
+    (["bench", "--repeats", "0"], "--repeats: 0 is not an integer >= 1"),
+    (["bench", "--blas-threads", "-1"], "--blas-threads: -1 is not an integer >= 0")])
+def test_out_of_range_options_are_usage_errors_before_any_work(argv, text, tmp_path,
+                                                               monkeypatch, capsys):
     """Every numeric option of every subcommand is checked by argparse: status 2 and an
-    `error: argument --x: ...` line, no traceback (--duration -1 and --dt 0 had raised
-    ValueError and ZeroDivisionError inside simulate)."""
+    `error: argument --x: ...` line saying what was wrong, no traceback (--duration -1 and
+    --dt 0 had raised ValueError and ZeroDivisionError inside simulate)."""
     from payload_id.cli import main
 
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as exc:
         main(argv)
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and "error: argument " in err, err
+    assert exc.value.code == 2 and "error: argument " in err and text in err, err
     assert not list(tmp_path.iterdir())  # nothing written
 
 
@@ -209,6 +221,15 @@ def test_identify_refuses_a_time_column_in_other_units_and_duplicate_columns(tmp
     r = run("identify", str(ms))
     assert r.returncode == 2 and "steps by 1 s (1 Hz)" in r.stderr \
         and "t must be in seconds" in r.stderr, r.stderr
+    # wall-clock (epoch) seconds at 10 kHz: float steps alternate between two rounded values
+    # 2.4e-7 s apart (0.24 % of a step); the mean interval is exact enough
+    fast = tmp_path / "fast.npz"
+    assert run("simulate", str(fast), "--dt", "1e-4", "--duration", "1.8").returncode == 0
+    zf = dict(np.load(fast))
+    epoch = tmp_path / "epoch.npz"
+    np.savez(epoch, **{**zf, "t": 1.7e9 + zf["t"]})
+    r = run("identify", str(epoch), "--sample-rate", "10000", "--method", "modal")
+    assert r.returncode in (0, 1) and "steps by" not in r.stderr, r.stderr
     dup = tmp_path / "dup.csv"
     dup.write_text("t,tau,theta,theta\n0,0,0,0\n")
     r = run("identify", str(dup))
@@ -229,8 +250,11 @@ def test_outputs_that_cannot_be_written_are_refused_before_the_work(tmp_path):
 def test_a_closed_stdout_pipe_ends_the_command_quietly(tmp_path):
     rec = tmp_path / "r.npz"
     assert run("simulate", str(rec)).returncode == 0
-    cmd = [sys.executable, "-m", "payload_id.cli", "identify", str(rec), "--method", "modal"]
+    out = tmp_path / "e.json"
+    cmd = [sys.executable, "-m", "payload_id.cli", "identify", str(rec), "--method", "modal",
+           "--json", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()                                             # as `| head -0` does
     err = proc.stderr.read().decode()
-    assert proc.wait(timeout=120) == 1 and "Traceback" not in err, err
+    assert proc.wait(timeout=120) == 141 and "Traceback" not in err, err
+    assert json.loads(out.read_text())["status"] == "OK"           # written before printing

@@ -432,11 +432,15 @@ def test_epoch_stamps_at_4_khz_identify_as_stamps_from_zero():
     shifted = [(dataclasses.replace(j, stamp_ns=j.stamp_ns + epoch_ns),
                 dataclasses.replace(k, stamp_ns=k.stamp_ns + epoch_ns), m, i)
                for j, k, m, i in steps]
-    runs = [estimates(feed(IdentifierNode({"sample_rate": 4000.0}), in_order(s)))
-            for s in (steps, shifted)]
+    nodes = [IdentifierNode({"sample_rate": 4000.0}) for _ in range(2)]
+    runs = [estimates(feed(n, in_order(s))) for n, s in zip(nodes, (steps, shifted))]
     assert [len(r) for r in runs] == [1, 1]
     plain, epoch = runs[0][0], runs[1][0]
     assert epoch.stamp_ns == plain.stamp_ns + epoch_ns
+    # the estimate states its window in stamp time, not in seconds from its first stamp
+    est = nodes[1].last_estimate
+    assert est.t_end == epoch.stamp_ns * 1e-9
+    assert est.t_end - est.t_start == pytest.approx(1.8 - 1 / 4000.0, abs=1e-6)
     assert rel_err(epoch, (100.0, 200.0)) < 1e-6
     assert (epoch.mass, epoch.izz) == (plain.mass, plain.izz)
 

@@ -1300,8 +1300,11 @@ def test_launch_stops_on_a_params_file_that_does_not_exist(launch_description, t
     mine.write_text("/**:\n  ros__parameters: {}\n")
     assert check.execute(_launch_ctx(ld, params_file=str(mine))) == []
     with pytest.raises(RuntimeError, match=r"params_file '.*paper_strain_gauge\.yaml' does not "
-                                           r"exist"):
+                                           r"exist \(the shipped files in /opt/ws/install/"
+                                           r"payload_id/share/payload_id/msg_configs"):
         check.execute(_launch_ctx(ld, params_file="paper_strain_gauge.yaml"))
+    with pytest.raises(RuntimeError, match=r"shipped files in /opt/ws/install/"):
+        check.execute(_launch_ctx(ld, params_file=str(tmp_path / "typo.yaml")))
 
 
 @pytest.mark.parametrize("namespace, prefix", [("", ""), ("arm1", "/arm1"), ("/arm1/", "/arm1"),

@@ -251,7 +251,7 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
     if K < need:
         why = (f"era_alpha + era_beta + 2 = {config.era_alpha} + {config.era_beta} + 2"
                + ("" if observer else f" (the shortest window of every method, also of "
-                  f"'{config.method}')")
+                  f"'{est.method}')")
                if need_era >= need_okid else
                f"observer order {p} with {len(config.sensors)} outputs")
         est.flag(ERROR, f"too few samples: {K} < {need} needed for {why}")

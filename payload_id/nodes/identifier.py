@@ -471,6 +471,9 @@ class IdentifierNode:
     # -- publications --------------------------------------------------------------------------
 
     def _publish_estimate(self, est: Estimate, end: int, start: int, latency_ms: float) -> None:
+        # the window was identified in seconds from its first stamp: state its span in stamp
+        # time (what replay's JSON and a library user read)
+        est.t_start, est.t_end = start * 1e-9, end * 1e-9
         c = self.counters
         c.windows += 1
         level = LEVELS[est.status]
