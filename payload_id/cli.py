@@ -186,11 +186,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     payload, excitation, sample_rate, noise_level, seed, linear, duration) into one record; the
     options override. Refuses what one record cannot hold (a payload change) instead of
     dropping it."""
-    from payload_id.config import ConfigError, find_msg_config, load_params_file
+    from payload_id.config import (ConfigError, find_msg_config, load_params_file,
+                                   plant_from_params, sensors_from_params)
+    from payload_id.model import ManipulatorModel
     from payload_id.nodes.params import ParameterError, resolve
     from payload_id.nodes.simulator import SimulatorNode, excitation_from_params
-    from payload_id.config import plant_from_params, sensors_from_params
-    from payload_id.model import ManipulatorModel
     from payload_id.simulation import add_noise, simulate
 
     problem = output_problem(args.out, (".npz", ".csv"))

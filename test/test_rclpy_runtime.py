@@ -367,6 +367,11 @@ class FakeNode:
     def get_name(self) -> str:  # node.py:321
         return self.name
 
+    def get_fully_qualified_name(self) -> str:  # node.py:1829 (rcl: namespace + "/" + name)
+        args = list(self._context.args or [])
+        ns = next((a.split(":=", 1)[1] for a in args if a.startswith("__ns:=")), "/")
+        return f"{ns.rstrip('/')}/{self.name}"
+
     def get_logger(self):  # node.py:335
         return self.logger
 
@@ -1349,3 +1354,22 @@ def test_loopback_on_rclpy_confines_whichever_rmw_runs():
     env = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "ROS_LOCALHOST_ONLY": "1"}
     confine_rclpy_to_loopback(env)
     assert env == {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "ROS_LOCALHOST_ONLY": "1"}
+
+
+def test_the_identifier_on_rclpy_names_its_status_after_its_fully_qualified_name(world):
+    """executables._make_runtime on rclpy hands Node.get_fully_qualified_name() to the node
+    logic: its /diagnostics status is '/arm1/identifier: payload estimate'."""
+    import argparse
+
+    from payload_id.nodes.identifier import IdentifierNode
+    from payload_id.nodes.simulator import SimulatorNode
+    from payload_id.ros.executables import _make_runtime
+
+    opts = argparse.Namespace(dds=False, loopback=False)
+    runtime, node = _make_runtime(IdentifierNode, ["--ros-args", "-r", "__ns:=/arm1"], opts)
+    assert runtime.fully_qualified_name == "/arm1/identifier"
+    assert node.status_name == "/arm1/identifier: payload estimate"
+    runtime.close()
+    runtime, sim = _make_runtime(SimulatorNode, ["--ros-args", "-r", "__ns:=/arm1"], opts)
+    assert isinstance(sim, SimulatorNode)   # the simulator reports nothing under its name
+    runtime.close()

@@ -61,7 +61,8 @@ from payload_id.config import (
     identifier_config_from_params,
 )
 from payload_id.identification.estimate import ERROR, OK, WARN, Estimate
-from payload_id.identification.pipeline import STAMP_STEP_TOLERANCE, IdentifierConfig, Window, identify
+from payload_id.identification.pipeline import (STAMP_STEP_TOLERANCE, IdentifierConfig, Window,
+                                                identify)
 from payload_id.nodes.alignment import (
     AlignmentCounters,
     ChannelMap,
