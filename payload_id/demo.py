@@ -83,7 +83,8 @@ def register(subparsers: Any) -> None:
                    help="initial payload mass [kg] (params file: 100)")
     p.add_argument("--inertia", type=nonnegative_float, default=None,
                    help="initial payload inertia [kg m^2] (params file: 200)")
-    p.add_argument("--new-mass", type=nonnegative_float, default=150.0, help="mass after the change (150)")
+    p.add_argument("--new-mass", type=nonnegative_float, default=150.0,
+                   help="mass after the change (150)")
     p.add_argument("--new-inertia", type=nonnegative_float, default=300.0,
                    help="inertia after the change (300)")
     p.add_argument("--noise", type=nonnegative_float, default=0.05,

@@ -135,10 +135,12 @@ def register(subparsers) -> None:
         "accuracy", help="Monte Carlo accuracy of the modal stage and ML against the CRLB",
         description="Run payload_id.evaluation.accuracy.accuracy_report and print its tables "
                     "(exit status 1 when an accuracy target is not met).")
-    a.add_argument("--seeds", type=positive_int, default=50, help="noisy runs per scenario (default 50)")
+    a.add_argument("--seeds", type=positive_int, default=50,
+                   help="noisy runs per scenario (default 50)")
     a.add_argument("--noise", type=nonnegative_float, default=0.05,
                    help="noise SD as a fraction of each channel's RMS (default 0.05)")
-    a.add_argument("--first-seed", type=nonnegative_int, default=0, help="first noise seed (default 0)")
+    a.add_argument("--first-seed", type=nonnegative_int, default=0,
+                   help="first noise seed (default 0)")
     a.add_argument("--scenario", action="append",
                    help="scenario to run (repeatable; default all): paper_full, paper_strain, "
                         "mid_motion_full, mid_motion_strain, mismatch_6on2, matched_6on6, "
@@ -155,10 +157,12 @@ def register(subparsers) -> None:
         "reproduce", help="reproduce the paper's Tables 2-4 and Figures 3-11 (report + PNGs)",
         description="Monte Carlo study of the paper chain, modal, ML, RLS, APSA and batch LS; "
                     "writes DIR/report.md, DIR/results.json and DIR/fig*.png.")
-    r.add_argument("--runs", type=positive_int, default=100, help="noisy runs per case (default 100; the "
+    r.add_argument("--runs", type=positive_int, default=100,
+                   help="noisy runs per case (default 100; the "
                    "paper used 10)")
     r.add_argument("--out", default="reproduce", help="output directory (default ./reproduce)")
-    r.add_argument("--seed", type=nonnegative_int, default=0, help="run i uses noise seed SEED + i (default 0)")
+    r.add_argument("--seed", type=nonnegative_int, default=0,
+                   help="run i uses noise seed SEED + i (default 0)")
     r.add_argument("--noise", type=nonnegative_float, action="append",
                    help="noise level (repeatable; default 1e-4, 0.01, 0.05; 0.05 is always run)")
     r.add_argument("--sensor-set", action="append", help="full and/or strain (default both)")

@@ -827,7 +827,8 @@ def _differences(mc, d, mets, methods) -> list[str]:
         "prints M13 with -4 m_e L where Appendix A and the mode shapes give -2 m_e L. omega_3 is "
         "hypersensitive to the printed rounding (half a unit in the 4th digit of int x phi_1 "
         "moves it by > 3 rad/s, test_model.py), so four printed digits cannot pin it down. "
-        "Agreement is at the 0.1-0.3 % level, the realistic target (the paper's printed digits and noise definition allow no closer).",
+        "Agreement is at the 0.1-0.3 % level, the realistic target (the paper's printed digits "
+        "and noise definition allow no closer).",
         "**Table 3 normalisation.** The paper's 'original' mode shapes are 1.030 x its identified "
         "ones (same ratios), and the eta_2 entry of mode 3 changes sign between its columns; ours "
         "use one convention for both (the MAC row compares shapes independent of scale).",

@@ -95,7 +95,9 @@ class Estimate:
 
     def set_payload(self, mass: float, inertia: float, covariance) -> bool:
         """Store (m_e [kg], J_e [kg m^2]) and their covariance if physically possible (both
-        finite and > 0); otherwise flag ERROR with the values, keep NaN, and return False."""
+        finite and > 0, and at most :data:`~payload_id.model.parameters.PAYLOAD_MASS_MAX` /
+        ``PAYLOAD_INERTIA_MAX``); otherwise flag ERROR with the values, keep NaN, and return
+        False."""
         if not (math.isfinite(mass) and math.isfinite(inertia) and mass > 0 and inertia > 0):
             self.withhold(f"physically inconsistent estimate: mass {mass:.4g} kg, inertia "
                           f"{inertia:.4g} kg m^2 (both must be > 0)")

@@ -2,8 +2,8 @@
 
 lambda_j = ln(mu_j) / dt (Eq. 40), omega_j = |lambda_j|, zeta_j = -Re(lambda_j) / |lambda_j|
 (Eq. 41 takes |Re(lambda_j)|; the sign is kept here, so that an unstable identified mode shows
-as a negative damping ratio), mode shapes at the sensors Phi = C Psi. Generalised mode shapes follow from the known
-sensor model: a mode q = psi e^(lambda t) is seen as y = (Cd + lambda Cv + lambda^2 Ca) psi, so
+as a negative damping ratio), mode shapes at the sensors Phi = C Psi. Generalised mode shapes
+follow from the known sensor model: a mode q = psi e^(lambda t) is seen as y = (Cd + lambda Cv + lambda^2 Ca) psi, so
 
     psi_j = pinv(Cd + lambda_j Cv + lambda_j^2 Ca) Phi_j,
 

@@ -45,8 +45,9 @@ has free per-channel coefficients, profiled out of the metric, so the payload is
 rigid response, the identified mode (frequency, shape, participation) and the quasi-static
 response of the others, not from where exactly the model puts the 990 rad/s mode. That costs
 precision (paper scenario: 1-4 x the CRLB) and buys robustness (the nonlinear plant: within
-0.05 %, where the ML, which reads the high modes' phase, is 11 % off and flagged; docs/accuracy.md). "all": every
-mode's frequency tied to the payload, the estimate reaches the CRLB.
+0.05 %, where the ML, which reads the high modes' phase, is 11 % off and flagged;
+docs/accuracy.md). "all": every mode's frequency tied to the payload, the estimate reaches the
+CRLB.
 
 Cost: ~15 ms per 1.8 s window with 6 channels on one core (benchmarks/results/bench.md).
 
