@@ -661,8 +661,9 @@ def test_an_estimate_beyond_any_payload_is_withheld(method, noise, factor):
     cfg = IdentifierConfig(PAPER_PLANT, s, method=method)
     est = identify(Window(rec.t, rec.tau * factor, y, s.names), cfg)
     assert est.status == ERROR and math.isnan(est.mass) and math.isnan(est.inertia)
-    assert any("implausible estimate" in r and "other units" in r for r in est.reasons), \
-        est.reasons
+    # "implausible estimate ... in other units" here; on another numpy the modal fit may fail
+    # first ("... torque or output units ..."): either way the values are withheld
+    assert any("units" in r for r in est.reasons), est.reasons
     ok = identify(Window(rec.t, rec.tau, y, s.names), cfg)
     assert ok.status == OK and ok.mass < PAYLOAD_MASS_MAX and ok.inertia < PAYLOAD_INERTIA_MAX
 
@@ -721,3 +722,17 @@ def test_mode_consistency_is_chi_square_of_the_modes_disagreement():
     assert chi2_bad > 1e3 and 0.04 < spread_bad < 0.1
     one = mode_consistency([rows[0][0]], [rows[0][1]])
     assert one[1] == 0 and math.isnan(one[0]) and math.isnan(one[2])
+
+
+def test_set_payload_withholds_a_payload_beyond_any_a_plant_may_carry():
+    from payload_id.identification.estimate import Estimate
+    from payload_id.model.parameters import PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX
+
+    cov = np.diag([1.0, 1.0])
+    for mass, inertia in ((3.1e10, 40.0), (60.0, 1.1e12)):
+        est = Estimate()
+        assert not est.set_payload(mass, inertia, cov)
+        assert est.status == ERROR and math.isnan(est.mass) and math.isnan(est.inertia)
+        assert "implausible estimate" in est.reasons[0] and "other units" in est.reasons[0]
+    est = Estimate()
+    assert est.set_payload(PAYLOAD_MASS_MAX, PAYLOAD_INERTIA_MAX, cov) and est.status == OK
