@@ -660,10 +660,11 @@ def test_an_estimate_beyond_any_payload_is_withheld(method, noise, factor):
     y, _ = add_noise(rec.y, noise, 6)
     cfg = IdentifierConfig(PAPER_PLANT, s, method=method)
     est = identify(Window(rec.t, rec.tau * factor, y, s.names), cfg)
-    assert est.status == ERROR and math.isnan(est.mass) and math.isnan(est.inertia)
-    # "implausible estimate ... in other units" here; on another numpy the modal fit may fail
-    # first ("... torque or output units ..."): either way the values are withheld
-    assert any("units" in r for r in est.reasons), est.reasons
+    # withheld, whichever check sees it first: "implausible estimate ... in other units" here;
+    # on other numpy / scipy / BLAS builds the modal fit fails before it (a non-physical payload
+    # in the Gauss-Newton, or mode 1 lost), which depends on the last digits of such a window
+    assert est.status == ERROR and math.isnan(est.mass) and math.isnan(est.inertia), \
+        est.reasons
     ok = identify(Window(rec.t, rec.tau, y, s.names), cfg)
     assert ok.status == OK and ok.mass < PAYLOAD_MASS_MAX and ok.inertia < PAYLOAD_INERTIA_MAX
 
