@@ -138,7 +138,7 @@ def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
 
 # --- commands ----------------------------------------------------------------------------------
 def cmd_identify(args: argparse.Namespace) -> int:
-    from payload_id.config import ConfigError, load_identifier_config, load_sample_rate
+    from payload_id.config import ConfigError, identifier_config_from_params, load_identifier_params
     from payload_id.identification import IdentificationError, Window, identify
     from payload_id.nodes.params import ParameterError
 
@@ -148,8 +148,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     try:
-        cfg = load_identifier_config(args.params_file, overrides=overrides)
-        rate = args.sample_rate or load_sample_rate(args.params_file)
+        params = load_identifier_params(args.params_file, overrides=overrides)  # read once
+        cfg = identifier_config_from_params(params)
+        rate = args.sample_rate or params["sample_rate"]
     except (ConfigError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

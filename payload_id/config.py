@@ -444,20 +444,19 @@ def identifier_config_from_params(params: dict[str, Any]) -> IdentifierConfig:
         raise ParameterError("identification", str(exc)) from exc
 
 
-def load_sample_rate(path: str | Path | None, node_name: str = "identifier") -> float:
-    """``sample_rate`` [Hz] of the node ``node_name`` in a params file (its default without
-    one), range-checked like the node's."""
-    raw = load_params_file(find_msg_config(str(path)), node_name) if path else {}
-    return resolve(TIME_PARAMETERS, {k: v for k, v in raw.items()
-                                     if k == "sample_rate"})["sample_rate"]
-
-
-def load_identifier_config(path: str | Path | None, node_name: str = "identifier",
-                           overrides: dict[str, Any] | None = None) -> IdentifierConfig:
-    """IdentifierConfig from a ROS 2 params file (``/**`` and ``identifier`` sections)."""
+def load_identifier_params(path: str | Path | None, node_name: str = "identifier",
+                           overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The identification's parameters (plant, sensors, ``identification.*``,
+    ``sample_rate``) of a ROS 2 params file (``/**`` and ``identifier`` sections), resolved
+    and range-checked as the node resolves them."""
     raw = load_params_file(find_msg_config(str(path)), node_name) if path else {}
     raw.update(overrides or {})
     specs = PLANT_PARAMETERS + SENSOR_PARAMETERS + IDENTIFICATION_PARAMETERS + TIME_PARAMETERS
     known = {s.name for s in specs}
-    resolved = resolve(specs, {k: v for k, v in raw.items() if k in known})
-    return identifier_config_from_params(resolved)
+    return resolve(specs, {k: v for k, v in raw.items() if k in known})
+
+
+def load_identifier_config(path: str | Path | None, node_name: str = "identifier",
+                           overrides: dict[str, Any] | None = None) -> IdentifierConfig:
+    """IdentifierConfig from a ROS 2 params file (:func:`load_identifier_params`)."""
+    return identifier_config_from_params(load_identifier_params(path, node_name, overrides))

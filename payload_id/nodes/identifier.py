@@ -187,7 +187,6 @@ class IdentifierNode:
         #: is named after it (:func:`diagnostic_status_name`), so that identifiers in several
         #: namespaces are separate entries on the one global topic
         self.full_name = full_name or "/" + self.NAME
-        self.status_name = diagnostic_status_name(self.full_name)
         self.config: IdentifierConfig = identifier_config_from_params(p)
         rate = p["sample_rate"]
         self.rate = rate
@@ -599,6 +598,11 @@ class IdentifierNode:
         if self.last_rejection:
             vals.append(("last_rejection", self.last_rejection))
         return vals
+
+    @property
+    def status_name(self) -> str:
+        """The name of this node's /diagnostics status (:func:`diagnostic_status_name`)."""
+        return diagnostic_status_name(self.full_name)
 
     def _diag(self, stamp: int, level: int, message: str,
               values: list[tuple[str, str]]) -> DiagnosticSample:
