@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -22,6 +23,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.typesys import Stores, get_typestore
 
 from payload_id.bag.reader import BagReader, BagWarning, open_bag
+from sqlite_bags import write_humble_db3
 from payload_id.bag.writer import INFINITE_DURATION, BagError, BagWriter, qos_profile
 from payload_id.nodes import samples
 
@@ -395,6 +397,115 @@ def test_rosbags_storage_reads_the_same(tmp_path: Path) -> None:
     assert [(m.topic, m.log_time_ns, m.cdr) for m in got] == written
 
 
+@pytest.mark.parametrize("version", [8, 9])
+def test_sqlite3_bag_of_rosbags_writer_round_trip_is_exact(tmp_path: Path, version: int) -> None:
+    """rosbags' own SQLite storage (its tables as Jazzy's: message definitions included)."""
+    path = tmp_path / "sq"
+    msgs = suite_messages()
+    with Writer(path, version=version, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conns = {t: w.add_connection(t, SUITE[t][0], typestore=TS) for t in SUITE}
+        for topic, stamp, cdr in msgs:
+            w.write(conns[topic], stamp, cdr)
+    reader, got = read_all(path)
+    assert [(m.topic, m.msgtype, m.log_time_ns, m.cdr) for m in got] == [
+        (t, SUITE[t][0], s, c) for t, s, c in msgs]
+    assert reader.report.ok and reader.report.lost_messages == 0
+    assert {n: (t.msgtype, t.count, t.expected_count) for n, t in reader.topics.items()} == {
+        t: (v[0], v[2], v[2]) for t, v in SUITE.items()}
+    # the bag's own definitions (message_definitions table) decode, equal to Humble's layout
+    assert set(reader.typestore.fielddefs) >= {"sensor_msgs/msg/JointState"}
+    assert reader.standard_definition("sensor_msgs/msg/JointState")
+    first = got[0].decode()
+    assert (list(first.name), first.position.tolist()) == (["joint_1"], [0.0])
+    # topic filter and time range, as for MCAP
+    window = list(reader.messages("payload/estimate", start_ns=1_200_000_017,
+                                  stop_ns=1_400_000_017))
+    assert [m.log_time_ns for m in window] == [1_200_000_017, 1_300_000_017]
+    reader.close()
+
+
+def test_humble_sqlite3_bag_without_metadata_is_read_with_its_qos(tmp_path: Path) -> None:
+    """Humble's table layout (no type hashes, no message definitions), as a recorder killed
+    before writing metadata.yaml leaves it; ties in log time keep the insertion order."""
+    qos_text = yaml.safe_dump([{
+        "history": 1, "depth": 1000, "reliability": 1, "durability": 1,
+        "deadline": {"sec": 9223372036, "nsec": 854775807},
+        "lifespan": {"sec": 9223372036, "nsec": 854775807}, "liveliness": 1,
+        "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
+        "avoid_ros_namespace_conventions": False}])
+    msgs = suite_messages()
+    tie = [("/link_states", msgs[0][1], msgs[1][2]), ("/joint_states", msgs[0][1], msgs[0][2])]
+    bag = tmp_path / "killed"
+    bag.mkdir()
+    write_humble_db3(bag / "killed_0.db3",
+                     [(t, SUITE[t][0], qos_text) for t in SUITE], [*tie, *reversed(msgs)])
+    with pytest.warns(BagWarning, match="no metadata.yaml .* reading 1 .db3 file"):
+        reader, got = read_all(bag)
+    assert [(m.topic, m.log_time_ns) for m in got[:2]] == [(t, s) for t, s, _ in tie]
+    assert sorted((m.topic, m.log_time_ns, m.cdr) for m in got[2:]) == sorted(msgs)
+    assert [m.log_time_ns for m in got] == sorted(m.log_time_ns for m in got)
+    qos = reader.topics["/joint_states"].qos
+    assert [(q.depth, q.reliability, q.durability) for q in qos] == [
+        (1000, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)]
+    assert reader.report.lost_messages == 0 and reader.message_count == TOTAL + 2
+    assert all(len(t.qos) == 1 for t in reader.topics.values())  # every topic has its own
+    decoded = got[-1].decode()  # no definitions in the file: Humble's types decode it
+    assert decoded.__msgtype__ == got[-1].msgtype
+    reader.close()
+    # the file alone opens without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        single, again = read_all(bag / "killed_0.db3")
+    assert [m.cdr for m in again] == [m.cdr for m in got]
+    single.close()
+
+
+def test_sqlite3_bag_metadata_counts_and_unlisted_files(tmp_path: Path) -> None:
+    bag = tmp_path / "sq"
+    msgs = suite_messages()
+    with Writer(bag, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conns = {t: w.add_connection(t, SUITE[t][0], typestore=TS) for t in SUITE}
+        for topic, stamp, cdr in msgs:
+            w.write(conns[topic], stamp, cdr)
+    db = sqlite3.connect(bag / "sq.db3")  # messages lost after the metadata was written
+    db.execute("DELETE FROM messages WHERE id > ?", (TOTAL - 5,))
+    db.commit()
+    db.close()
+    write_humble_db3(bag / "stray.db3", [], [])
+    with pytest.warns(BagWarning) as caught:
+        reader, got = read_all(bag)
+    text = str(caught[0].message)
+    assert f"{TOTAL} messages recorded, {TOTAL - 5} readable" in text
+    assert "holds .db3 file(s) metadata.yaml does not list: stray.db3" in text
+    assert len(got) == TOTAL - 5 and reader.report.lost_messages == 5
+    reader.close()
+
+
+def test_damaged_sqlite3_file_gives_what_sqlite_reads_and_says_so(tmp_path: Path) -> None:
+    msgs = suite_messages()
+    good = write_humble_db3(tmp_path / "good.db3", [(t, SUITE[t][0], "") for t in SUITE], msgs)
+    data = bytearray(good.read_bytes())
+    page = 4096
+    first, last = len(data) * 2 // 5 // page, len(data) * 3 // 5 // page
+    data[first * page:(last + 1) * page] = b"\xff" * ((last - first + 1) * page)
+    damaged = tmp_path / "damaged.db3"
+    damaged.write_bytes(bytes(data))
+    with pytest.warns(BagWarning, match=r"damaged.db3: SQLite cannot read the file whole "
+                                        r"\(.*\); \d+ message\(s\) readable before the damage"):
+        reader, got = read_all(damaged)
+    assert 0 < len(got) < TOTAL and len(got) == reader.message_count == reader.report.messages
+    assert {(m.topic, m.log_time_ns, m.cdr) for m in got} <= set(msgs)
+    assert [m.log_time_ns for m in got] == sorted(m.log_time_ns for m in got)
+    rep = reader.report
+    assert not rep.complete and rep.lost_bytes is None and rep.lost_messages is None
+    assert "an unknown number of the" in rep.summary()
+    reader.close()
+    cut = tmp_path / "cut.db3"
+    cut.write_bytes(good.read_bytes()[:page + 100])
+    with pytest.raises(BagError, match="SQLite cannot read .*cut.db3"):
+        open_bag(cut)
+
+
 def test_out_of_order_stamps_come_back_in_log_time_order(tmp_path: Path) -> None:
     path = tmp_path / "ooo"
     rng = np.random.default_rng(3)
@@ -457,7 +568,7 @@ def test_not_a_bag(tmp_path: Path) -> None:
         open_bag(tmp_path / "missing")
     (tmp_path / "empty_dir").mkdir()
     with pytest.raises(BagError, match="not a rosbag2 bag: it has no metadata.yaml and no "
-                                       ".mcap file"):
+                                       ".mcap or .db3 file"):
         open_bag(tmp_path / "empty_dir")
     (tmp_path / "notes.txt").write_text("hello")
     with pytest.raises(BagError, match="not a bag"):
@@ -467,12 +578,27 @@ def test_not_a_bag(tmp_path: Path) -> None:
     (junk / "junk.mcap").write_bytes(b"this is not mcap at all")
     with pytest.raises(BagError, match="not an MCAP file"):
         open_bag(junk, warn=False)
-    sqlite = tmp_path / "sqlite"
-    sqlite.mkdir()
-    (sqlite / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
-        "version": 5, "storage_identifier": "sqlite3", "relative_file_paths": ["x.db3"]}}))
-    with pytest.raises(BagError, match="storage 'sqlite3'; only MCAP"):
-        open_bag(sqlite)
+    other = tmp_path / "other_storage"
+    other.mkdir()
+    (other / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "version": 5, "storage_identifier": "foo", "relative_file_paths": ["x.foo"]}}))
+    with pytest.raises(BagError, match="storage 'foo'; only MCAP .* and SQLite"):
+        open_bag(other)
+    (junk / "junk.mcap").unlink()
+    (junk / "junk.db3").write_bytes(b"this is not sqlite either" * 200)
+    with pytest.raises(BagError, match="SQLite cannot read .*junk.db3 .*not an SQLite database"):
+        open_bag(junk, warn=False)
+    plain = tmp_path / "plain.db3"
+    sqlite3.connect(plain).execute("CREATE TABLE notes(x TEXT)").connection.commit()
+    with pytest.raises(BagError, match="without rosbag2's 'topics' and 'messages' tables "
+                                       r"\(it has: notes\)"):
+        open_bag(plain)
+    both = tmp_path / "both"
+    both.mkdir()
+    write_humble_db3(both / "a.db3", [], [])
+    (both / "b.mcap").write_bytes(b"")
+    with pytest.raises(BagError, match="holds both .mcap and .db3"):
+        open_bag(both)
 
 
 def test_missing_topic_names_present_ones(suite_bag: tuple[Path, list]) -> None:

@@ -41,9 +41,10 @@ from processes import (  # noqa: E402
     stop,
     wait_until,
 )
+from sqlite_bags import mcap_bag_as_db3  # noqa: E402
 
 from payload_id import cli  # noqa: E402
-from payload_id.bag.reader import BagWarning  # noqa: E402
+from payload_id.bag.reader import BagWarning, open_bag  # noqa: E402
 from payload_id.bag.recorder import SUITE_TOPICS, resolve_suite_topics  # noqa: E402
 from payload_id.bag.replay import decode_joint_state, identifier_params, replay  # noqa: E402
 from payload_id.bag.writer import BagError, BagWriter  # noqa: E402
@@ -527,6 +528,26 @@ def test_replay_cli_table_and_json(samples: dict, tmp_path: Path,
     assert doc["live"]["equal"] and doc["counters"]["windows"] == 1
     assert cli.main(["replay", str(bag), "--method", "nonsense"]) == 2
     assert "error: parameter" in capsys.readouterr().err
+
+
+def test_the_reference_bag_as_ros2_humbles_default_sqlite3_storage_replays_equal(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """``ros2 bag record`` without ``-s mcap`` on Humble writes SQLite (.db3): the reference
+    bag's messages in Humble's tables replay to the same estimates, equal to the live ones."""
+    reference = ROOT / "bags" / "paper_payload_change"
+    with open_bag(reference) as src:
+        db3_bag = mcap_bag_as_db3(src, tmp_path / "run1")
+    assert (yaml.safe_load((db3_bag / "metadata.yaml").read_text())
+            ["rosbag2_bagfile_information"]["storage_identifier"]) == "sqlite3"
+    from_mcap = replay(reference, method="modal")
+    from_db3 = replay(db3_bag, method="modal")
+    assert len(from_db3.windows) == 4 and from_db3.read_report.ok
+    assert ([(w.stamp_ns, w.mass, w.inertia, w.status) for w in from_db3.windows]
+            == [(w.stamp_ns, w.mass, w.inertia, w.status) for w in from_mcap.windows])
+    cmp = from_db3.compare_live()
+    assert cmp.equal() and cmp.statuses_compared == 4 and cmp.covariances_compared == 4
+    assert cli.main(["replay", str(db3_bag), "--method", "modal"]) == 0
+    assert "EQUAL" in capsys.readouterr().out
 
 
 def test_a_bag_recorded_across_a_simulator_restart_replays_as_the_live_node_saw_it(

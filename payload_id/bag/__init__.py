@@ -2,7 +2,8 @@
 
 :class:`BagWriter` writes with rosbags (``version=8`` for ROS 2 Humble, 9 for Jazzy) and small,
 regularly flushed MCAP chunks; :func:`open_bag` reads complete, truncated or partly corrupt
-bags in log-time order and reports what was lost. No ROS or DDS import.
+bags (MCAP, or rosbag2's SQLite storage) in log-time order and reports what was lost. No ROS
+or DDS import.
 """
 from typing import Any
 

@@ -145,7 +145,8 @@ def register(subparsers: Any) -> None:
         description="Feed the bag's joint_states/link_states in header-stamp order to the "
         "identifier node logic (synchronous, as fast as possible); print every window and "
         "compare with the live estimates recorded in the bag.")
-    p.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
+    p.add_argument("bag", help="bag directory (metadata.yaml + .mcap or .db3 files), or one "
+                   ".mcap or .db3 file")
     p.add_argument("--params-file", default=DEFAULT_PARAMS_FILE,
                    help=f"identifier parameters: ROS 2 params file (default {DEFAULT_PARAMS_FILE})")
     p.add_argument("--method", default=None, help="identification.method (paper, modal, ml, frequency)")

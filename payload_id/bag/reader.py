@@ -1,8 +1,10 @@
-"""Read rosbag2 MCAP bags, including the damaged ones a crash leaves behind.
+"""Read rosbag2 bags (MCAP, or SQLite), including the damaged ones a crash leaves behind.
 
 :func:`open_bag` accepts a bag directory (``metadata.yaml`` + ``.mcap`` files), a directory with
 only ``.mcap`` files (the writer died before writing ``metadata.yaml``) or a single ``.mcap``
-file. :meth:`BagReader.messages` yields :class:`BagMessage` (topic, type, log time [ns], raw CDR
+file; the same for rosbag2's SQLite storage (``.db3`` files, ``storage_identifier: sqlite3``,
+the default of ``ros2 bag record`` on Humble), which is read with Python's ``sqlite3``.
+:meth:`BagReader.messages` yields :class:`BagMessage` (topic, type, log time [ns], raw CDR
 bytes) in log-time order across all files.
 
 Why not rosbags' or mcap's readers: rosbags' MCAP reader refuses a file without its footer
@@ -22,6 +24,12 @@ cannot, and accounts for it in :class:`ReadReport`:
 - every problem is listed in :attr:`BagReader.report` and announced once with
   :func:`warnings.warn` (category :class:`BagWarning`) when the bag is opened.
 
+A ``.db3`` file is read as rosbag2's SQLite storage lays it out (``topics`` and ``messages``
+tables, Humble's ``rosbag2_storage_default_plugins`` sqlite_storage.cpp; the
+``message_definitions`` table of Jazzy and newer gives the bag's own types). SQLite keeps its
+own consistency, so there is nothing to salvage: a file SQLite cannot read is an error, and a
+read that fails part way is a :class:`BagWarning` naming the file.
+
 Without a CRC (rosbags' own MCAP writer stores CRC 0) a flipped byte inside a message payload
 cannot be detected; files written by :class:`payload_id.bag.writer.BagWriter` (chunked
 storage) carry CRC-32 per chunk.
@@ -32,6 +40,7 @@ import heapq
 import mmap
 import os
 import re
+import sqlite3
 import struct
 import warnings
 import zlib
@@ -134,7 +143,8 @@ class ReadReport:
     and verified whole (a salvaged partial chunk counts as lost); ``salvaged_messages``:
     messages recovered from a truncated or unverifiable chunk; ``lost_messages``: messages
     known to be unreadable (from message indexes of skipped chunks, or metadata.yaml counts),
-    ``None`` when nothing tells; ``complete``: every file ended with a valid footer.
+    ``None`` when nothing tells; ``complete``: every file ended with a valid footer (an MCAP
+    file) or was read whole by SQLite (a ``.db3`` file).
     """
 
     file_bytes: int = 0
@@ -145,10 +155,14 @@ class ReadReport:
     complete: bool = True
     problems: list[str] = field(default_factory=list)
 
+    #: False when a damaged SQLite file is part of the bag: SQLite does not say which of its
+    #: pages it could not read, so the unreadable bytes are unknown
+    bytes_known: bool = True
+
     @property
-    def lost_bytes(self) -> int:
-        """Bytes of the storage files that yielded nothing verified."""
-        return self.file_bytes - self.valid_bytes
+    def lost_bytes(self) -> int | None:
+        """Bytes of the storage files that yielded nothing verified (``None``: unknown)."""
+        return self.file_bytes - self.valid_bytes if self.bytes_known else None
 
     @property
     def ok(self) -> bool:
@@ -156,8 +170,10 @@ class ReadReport:
 
     def summary(self) -> str:
         lost = "unknown" if self.lost_messages is None else str(self.lost_messages)
+        lost_bytes = (f"{self.lost_bytes} of {self.file_bytes}" if self.bytes_known
+                      else f"an unknown number of the {self.file_bytes}")
         head = (f"{self.messages} messages readable ({self.salvaged_messages} salvaged), "
-                f"{self.lost_bytes} of {self.file_bytes} bytes unreadable, "
+                f"{lost_bytes} bytes unreadable, "
                 f"messages known lost: {lost}")
         return head + "".join(f"\n  - {p}" for p in self.problems)
 
@@ -192,6 +208,7 @@ class _FileScan:
     lost_messages: int = 0
     stats_message_count: int | None = None
     problems: list[str] = field(default_factory=list)
+    bytes_known: bool = True  # False: a damaged .db3 file (see ReadReport.bytes_known)
 
 
 def _decompress(compression: str, data: bytes, size: int | None) -> bytes:
@@ -558,6 +575,130 @@ class _McapFile:
 _QOS_CACHE: dict[str, tuple[Qos, ...]] = {}
 
 
+#: SQLite integers are signed 64-bit
+_SQLITE_INT_MAX = 2**63 - 1
+
+
+class _Db3File:
+    """One file of rosbag2's SQLite storage (``.db3``): its topics, message definitions and
+    per-topic message counts are read once, in the shape of an MCAP file's scan (a channel per
+    row of ``topics``, a schema per message type); messages are queried on demand in
+    (timestamp, row id) order, the order rosbag2's own reader plays them
+    (sqlite_storage.cpp, prepare_for_reading). The ``offered_qos_profiles`` column (schema
+    version 2 on) and the ``message_definitions`` table (Jazzy on) are used when present."""
+
+    def __init__(self, index: int, path: Path) -> None:
+        self.index = index
+        self.path = path
+        self.scan = _FileScan(path)
+        self.size = path.stat().st_size
+        self.scan.size = self.size
+        try:  # read only: never creates, changes or journals the recording
+            self.db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True,
+                                      check_same_thread=False)
+        except sqlite3.Error as exc:
+            raise BagError(f"cannot open {path} as an SQLite database: {exc}") from None
+
+    def close(self) -> None:
+        self.db.close()
+
+    def run_scan(self) -> _FileScan:
+        s = self.scan
+        if self.size == 0:
+            s.complete = False
+            s.problems.append(f"{self.path.name}: file is empty (0 bytes); nothing was written "
+                              "before the writer stopped")
+            return s
+        try:
+            tables = {row[0] for row in self.db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+        except sqlite3.DatabaseError as exc:
+            raise BagError(f"SQLite cannot read {self.path} ({exc}): not an SQLite database, "
+                           "or damaged where it lists its tables") from None
+        if not {"topics", "messages"} <= tables:
+            raise BagError(f"{self.path} is an SQLite database without rosbag2's 'topics' and "
+                           f"'messages' tables (it has: {', '.join(sorted(tables)) or 'none'})")
+        try:
+            self._read_topics("message_definitions" in tables)
+            for topic_id, n in self.db.execute(
+                    "SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id"):
+                s.counts[topic_id] = n
+        except sqlite3.DatabaseError as exc:
+            s.complete = False
+            s.bytes_known = False
+            readable = self._count_readable()
+            s.problems.append(f"{self.path.name}: SQLite cannot read the file whole ({exc}); "
+                              f"{sum(readable.values())} message(s) readable before the "
+                              "damage, in row order, are given")
+            s.counts.clear()
+            s.counts.update(readable)
+            return s
+        s.complete = True
+        s.valid = self.size
+        return s
+
+    def _count_readable(self) -> dict[int, int]:
+        """Messages per topic id that the table itself yields, in row order, up to the first
+        unreadable page (the timestamp index is not used: it may be what is damaged)."""
+        counts: dict[int, int] = defaultdict(int)
+        try:
+            for (topic_id,) in self.db.execute("SELECT topic_id FROM messages NOT INDEXED"):
+                counts[topic_id] += 1
+        except sqlite3.DatabaseError:
+            pass
+        return counts
+
+    def _read_topics(self, with_definitions: bool) -> None:
+        s = self.scan
+        definitions: dict[str, tuple[str, str]] = {}
+        if with_definitions:
+            for msgtype, encoding, text in self.db.execute(
+                    "SELECT topic_type, encoding, encoded_message_definition "
+                    "FROM message_definitions ORDER BY id"):
+                definitions.setdefault(str(msgtype), (str(encoding), str(text)))
+        columns = {row[1] for row in self.db.execute("PRAGMA table_info(topics)")}
+        qos = "offered_qos_profiles" if "offered_qos_profiles" in columns else "''"
+        schema_ids: dict[str, int] = {}
+        for topic_id, name, msgtype, fmt, profiles in self.db.execute(
+                f"SELECT id, name, type, serialization_format, {qos} FROM topics ORDER BY id"):
+            msgtype = str(msgtype)
+            if msgtype not in schema_ids:
+                # a schema per type, so that every topic has its type; encoding 'none' when the
+                # file carries no definition (Humble): the default typestore decodes it
+                encoding, text = definitions.get(msgtype, ("none", ""))
+                sid = schema_ids[msgtype] = len(schema_ids) + 1
+                s.schemas[sid] = Schema(id=sid, name=msgtype, encoding=encoding,
+                                        data=text.encode())
+            s.channels[topic_id] = Channel(
+                id=topic_id, schema_id=schema_ids[msgtype], topic=str(name),
+                message_encoding=str(fmt),
+                metadata={"offered_qos_profiles": str(profiles)} if profiles else {})
+
+    def rows(self, topic_ids: set[int] | None, lo: int, hi: int
+             ) -> Iterator[tuple[int, int, int, bytes]]:
+        """(timestamp [ns], row id, topic id, data) with lo <= timestamp < hi, in (timestamp,
+        row id) order. A damaged file is read in row order up to the damage (what the scan
+        counted) and then sorted."""
+        where = "timestamp >= ? AND timestamp < ?"
+        args: list[int] = [max(lo, -_SQLITE_INT_MAX - 1), min(hi, _SQLITE_INT_MAX)]
+        if topic_ids is not None:
+            where += f" AND topic_id IN ({', '.join('?' * len(topic_ids))})"
+            args += sorted(topic_ids)
+        if self.scan.complete:
+            yield from self.db.execute(f"SELECT timestamp, id, topic_id, data FROM messages "
+                                       f"WHERE {where} ORDER BY timestamp, id", args)
+            return
+        readable = []
+        try:
+            for row in self.db.execute(f"SELECT timestamp, id, topic_id, data FROM messages "
+                                       f"NOT INDEXED WHERE {where}", args):
+                readable.append(row)
+        except sqlite3.DatabaseError:
+            pass  # the damage, reported when the bag was opened
+        readable.sort(key=lambda r: (r[0], r[1]))
+        yield from readable
+
+
 def _type_refs(spec: Any) -> Iterator[str]:
     """The message type names a rosbags field spec refers to (through arrays and sequences)."""
     kind, rest = spec
@@ -583,6 +724,11 @@ class _Stored:
     qos: tuple[Qos, ...] = ()
 
 
+#: storage file suffix -> rosbag2 storage identifier, and back
+_SUFFIX_STORAGE = {".mcap": "mcap", ".db3": "sqlite3"}
+_STORAGE_SUFFIX = {v: k for k, v in _SUFFIX_STORAGE.items()}
+
+
 def _natural_key(path: Path) -> tuple[Any, ...]:
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name))
 
@@ -595,7 +741,7 @@ def _normalize_msgtype(name: str) -> str:
 class BagReader:
     """An opened bag; use as a context manager or call :meth:`close`.
 
-    ``path``: bag directory, directory of ``.mcap`` files, or one ``.mcap`` file.
+    ``path``: bag directory, directory of ``.mcap`` (or ``.db3``) files, or one such file.
     ``typestore``: rosbags typestore used by :meth:`BagMessage.decode` for types whose
     definition the bag does not carry (default ROS 2 Humble).
     """
@@ -606,7 +752,8 @@ class BagReader:
         self.metadata: dict[str, Any] | None = None
         self.report = ReadReport()
         self._default_store = typestore
-        self._files: list[_McapFile] = []
+        self._files: list[Any] = []  # _McapFile or _Db3File, one per storage file
+        self._storage = "mcap"
         self._compression_mode = ""
         #: messages whose per-message compression could not be undone: (file, record offset,
         #: index) -> where and why; counted once in the report however often they are read
@@ -627,24 +774,36 @@ class BagReader:
         if not p.exists():
             raise BagError(f"{p} does not exist")
         if p.is_file():
-            if p.suffix != ".mcap":
-                raise BagError(f"{p} is not a bag: expected a bag directory or a .mcap file")
+            if p.suffix not in _SUFFIX_STORAGE:
+                raise BagError(f"{p} is not a bag: expected a bag directory, a .mcap file or a "
+                               ".db3 file")
+            self._storage = _SUFFIX_STORAGE[p.suffix]
             return [p]
         meta_path = p / "metadata.yaml"
-        mcaps = sorted(p.glob("*.mcap"), key=_natural_key)
+        found = {storage: sorted(p.glob(f"*{suffix}"), key=_natural_key)
+                 for suffix, storage in _SUFFIX_STORAGE.items()}
         if not meta_path.exists():
-            if not mcaps:
+            kinds = [storage for storage, files in found.items() if files]
+            if not kinds:
                 raise BagError(f"{p} is not a rosbag2 bag: it has no metadata.yaml and no "
-                               ".mcap file")
+                               ".mcap or .db3 file")
+            if len(kinds) > 1:
+                raise BagError(f"{p} has no metadata.yaml and holds both .mcap and .db3 "
+                               "files; open one storage file directly")
+            self._storage = kinds[0]
+            files = found[self._storage]
             self.report.problems.append(
                 f"no metadata.yaml in {p} (the writer did not close the bag); reading "
-                f"{len(mcaps)} .mcap file(s) directly: {', '.join(m.name for m in mcaps)}")
-            return mcaps
+                f"{len(files)} {_STORAGE_SUFFIX[self._storage]} file(s) directly: "
+                f"{', '.join(m.name for m in files)}")
+            return files
         self.metadata = self._read_metadata(meta_path)
         info = self.metadata
         storage = info.get("storage_identifier", "")
-        if storage != "mcap":
-            raise BagError(f"{p} uses storage {storage!r}; only MCAP bags are supported")
+        if storage not in _STORAGE_SUFFIX:
+            raise BagError(f"{p} uses storage {storage!r}; only MCAP ('mcap') and SQLite "
+                           "('sqlite3') bags are supported")
+        self._storage = storage
         mode = str(info.get("compression_mode", "") or "").lower()
         if mode == "file":
             raise BagError(f"{p} uses rosbag2 file compression "
@@ -660,11 +819,12 @@ class BagReader:
         if missing:
             self.report.problems.append(f"storage files listed in metadata.yaml are missing: "
                                         f"{', '.join(missing)}")
-        unlisted = [m.name for m in mcaps if m not in listed]
+        unlisted = [m.name for m in found[storage] if m not in listed]
         if unlisted:
             self.report.problems.append(
-                f"{p} holds .mcap file(s) metadata.yaml does not list: {', '.join(unlisted)}; "
-                "not read (a bag of its own? open that file directly to read it)")
+                f"{p} holds {_STORAGE_SUFFIX[storage]} file(s) metadata.yaml does not list: "
+                f"{', '.join(unlisted)}; not read (a bag of its own? open that file directly "
+                "to read it)")
         return present
 
     def _read_metadata(self, meta_path: Path) -> dict[str, Any]:
@@ -686,9 +846,10 @@ class BagReader:
 
     def _open(self) -> None:
         paths = self._storage_paths()
+        storage_file = _McapFile if self._storage == "mcap" else _Db3File
         for i, p in enumerate(paths):
             try:
-                f = _McapFile(i, p)
+                f = storage_file(i, p)
             except OSError as exc:
                 raise BagError(f"cannot open {p}: {exc}") from None
             self._files.append(f)
@@ -700,6 +861,7 @@ class BagReader:
             rep.valid_bytes += s.valid
             rep.salvaged_messages += s.salvaged
             rep.complete = rep.complete and s.complete
+            rep.bytes_known = rep.bytes_known and s.bytes_known
             rep.problems.extend(s.problems)
         rep.messages = sum(sum(f.scan.counts.values()) for f in self._files)
         lost_known = sum(f.scan.lost_messages for f in self._files)
@@ -736,9 +898,9 @@ class BagReader:
                     st.qos = self._parse_qos(ch.metadata["offered_qos_profiles"], ch.topic,
                                              "the MCAP channel")
             for cid in sorted(set(s.counts) - set(s.channels)):
-                problems.append(f"{f.path.name}: {s.counts[cid]} messages on channel id {cid}, "
-                                "whose channel record was lost; they cannot be attributed to "
-                                "a topic and are skipped")
+                problems.append(f"{f.path.name}: {s.counts[cid]} messages on channel (topic) "
+                                f"id {cid}, whose channel record (topics row) is missing; they "
+                                "cannot be attributed to a topic and are skipped")
                 self.report.messages -= s.counts[cid]
         recorded: dict[str, dict[str, Any]] = {}
         for item in (self.metadata or {}).get("topics_with_message_count", []) or []:
@@ -914,7 +1076,10 @@ class BagReader:
         units.sort(key=lambda u: (u[0], u[1], u[2]))
         before = len(self._undecompressed)
         try:
-            yield from self._merge(units, ids, wanted, lo, hi, topic_type, unzstd, decoder)
+            if self._storage == "sqlite3":
+                yield from self._merge_db3(wanted, lo, hi, topic_type, unzstd, decoder)
+            else:
+                yield from self._merge(units, ids, wanted, lo, hi, topic_type, unzstd, decoder)
         finally:
             if len(self._undecompressed) > before:
                 self._report_undecompressed(len(self._undecompressed) - before)
@@ -982,6 +1147,41 @@ class BagReader:
                     heapq.heappush(heap, item)
             if heap:
                 yield heapq.heappop(heap)[4]
+
+    def _merge_db3(self, wanted, lo, hi, topic_type, unzstd, decoder) -> Iterator[BagMessage]:
+        """The messages of the ``.db3`` files merged into log-time order (ties: file order,
+        then row id)."""
+
+        def rows(f: _Db3File, topic_ids: set[int] | None) -> Iterator[tuple[Any, ...]]:
+            try:
+                for t, row, topic_id, data in f.rows(topic_ids, lo, hi):
+                    yield t, f.index, row, topic_id, data
+            except sqlite3.DatabaseError as exc:
+                warnings.warn(BagWarning(f"{f.path.name}: SQLite stopped reading it ({exc}); "
+                                         "its later messages are missing"), stacklevel=3)
+
+        streams = []
+        for f in self._files:
+            channels = f.scan.channels
+            topic_ids = None if wanted is None else {
+                cid for cid, ch in channels.items() if ch.topic in wanted}
+            if topic_ids is None or topic_ids:
+                streams.append(rows(f, topic_ids))
+        for t, fidx, row, topic_id, data in heapq.merge(*streams):
+            f = self._files[fidx]
+            ch = f.scan.channels.get(topic_id)
+            if ch is None:  # counted when the bag was opened
+                continue
+            data = bytes(data)
+            if unzstd:
+                try:
+                    data = unzstd(data)
+                except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and kin
+                    self._undecompressed.setdefault(
+                        (fidx, row, 0), f"{f.path.name}: message row {row} ({ch.topic}, log "
+                        f"time {t} ns): {exc}")
+                    continue
+            yield BagMessage(ch.topic, topic_type.get(ch.topic, ""), t, data, decoder)
 
     def check_types(self, expected: Mapping[str, str], *, require_present: bool = False,
                     strict: bool = False) -> list[TypeMismatch]:

@@ -1,8 +1,9 @@
-"""Offline replay of a rosbag2 MCAP bag through the identifier's node logic.
+"""Offline replay of a rosbag2 bag (MCAP or SQLite) through the identifier's node logic.
 
 :func:`replay` reads ``joint_states`` and ``link_states`` (absolute names ``/joint_states``,
 ``/link_states``, or under ``namespace``) from a bag written by ``payload-id record``, by
-``ros2 bag record -s mcap`` or by :class:`payload_id.bag.writer.BagWriter`, and feeds them to
+``ros2 bag record`` (``-s mcap``, or Humble's default SQLite storage) or by
+:class:`payload_id.bag.writer.BagWriter`, and feeds them to
 :class:`payload_id.nodes.identifier.IdentifierNode` -- the class the live ``identifier``
 executable hosts -- in synchronous mode (``background: false``), as fast as it can. The
 messages are fed in header-stamp order (joint before link at equal stamps, bag order for equal
@@ -533,7 +534,8 @@ def replay(bag_path: str | Path, params: Mapping[str, Any] | None = None, *,
            params_file: str | Path | None = DEFAULT_PARAMS_FILE, method: str | None = None,
            namespace: str = "", reorder_window: int = DEFAULT_REORDER_WINDOW,
            typestore: Any = None) -> ReplayResult:
-    """Replay ``bag_path`` (bag directory or ``.mcap`` file) through the identifier node logic.
+    """Replay ``bag_path`` (bag directory, ``.mcap`` or ``.db3`` file) through the identifier
+    node logic.
 
     ``params``: flat dotted parameter overrides (``{"identification.method": "modal"}``),
     applied after ``params_file`` (``None``: defaults only); ``method``: shortcut for
