@@ -16,19 +16,35 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _process_limit: Any = None
 
 
-def single_blas_thread() -> contextlib.AbstractContextManager:
-    """A context in which BLAS runs one thread (a no-op without threadpoolctl)."""
+#: one single_blas_thread context at a time in the process (re-entrant: nested in one thread)
+_single_lock = threading.RLock()
+
+
+@contextlib.contextmanager
+def single_blas_thread() -> Iterator[None]:
+    """A context in which BLAS runs one thread (a no-op without threadpoolctl).
+
+    BLAS thread counts are process-wide, so contexts in different threads do not overlap:
+    one waits until the other has left. Overlapping limits restore in the order they leave:
+    one thread's exit put the original count back while another thread was still inside
+    (whose last digits then depend on the other's timing), and the last exit could leave the
+    process at one thread for good; threadpoolctl 3.6 and newer let only one thread set
+    OpenBLAS's limit and ignore the others. Nested in one thread, contexts nest as usual."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - threadpoolctl is optional
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+        yield
+        return
+    with _single_lock, threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 def limit_process_blas() -> bool:

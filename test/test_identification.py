@@ -1,5 +1,6 @@
 """The paper's OKID/ERA + payload least-squares chain."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -737,3 +738,40 @@ def test_set_payload_withholds_a_payload_beyond_any_a_plant_may_carry():
         assert "implausible estimate" in est.reasons[0] and "other units" in est.reasons[0]
     est = Estimate()
     assert est.set_payload(PAYLOAD_MASS_MAX, PAYLOAD_INERTIA_MAX, cov) and est.status == OK
+
+
+def test_single_blas_thread_contexts_of_two_threads_do_not_overlap():
+    """replay() in two threads: the second thread's context waits for the first's to end (an
+    overlap restored the original count while the other was inside, and could leave the
+    process at one thread); each runs one thread inside, the count from before is back
+    after, and nesting in one thread does not block."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import threading
+
+    from payload_id.threads import single_blas_thread
+
+    def counts() -> set[int]:
+        return {i["num_threads"] for i in threadpoolctl.threadpool_info()
+                if i["user_api"] == "blas"}
+
+    before = counts()
+    events: list[str] = []
+    seen: dict[str, set[int]] = {}
+
+    def other() -> None:
+        events.append("other waits")
+        with single_blas_thread():
+            events.append("other inside")
+            seen["other"] = counts()
+
+    with single_blas_thread():
+        with single_blas_thread():  # nested: does not wait for itself
+            seen["nested"] = counts()
+        thread = threading.Thread(target=other)
+        thread.start()
+        time.sleep(0.3)  # other() had long entered if nothing held it
+        events.append("main leaves")
+    thread.join(20)
+    assert events == ["other waits", "main leaves", "other inside"]
+    assert seen == {"nested": {1}, "other": {1}}
+    assert counts() == before
