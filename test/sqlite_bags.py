@@ -50,21 +50,39 @@ def write_humble_db3(path: Path, topics: Iterable[tuple[str, str, str]],
     return path
 
 
+def humble_metadata(name: str, files: list[str], topics: Iterable[tuple[str, str, str]],
+                    rows: list[tuple[str, int, bytes]]) -> dict:
+    """metadata.yaml of Humble's rosbag2 (``BagMetadata``, version 5, bag_metadata.hpp) for
+    an SQLite bag of one file holding ``rows``."""
+    stamps = [t for _, t, _ in rows]
+    start, duration = min(stamps), max(stamps) - min(stamps)
+    counts: dict[str, int] = {}
+    for topic, _, _ in rows:
+        counts[topic] = counts.get(topic, 0) + 1
+    return {"rosbag2_bagfile_information": {
+        "version": 5, "storage_identifier": "sqlite3", "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start}, "message_count": len(rows),
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": n, "type": t, "serialization_format": "cdr",
+                                "offered_qos_profiles": q}, "message_count": counts.get(n, 0)}
+            for n, t, q in topics],
+        "compression_format": "", "compression_mode": "", "relative_file_paths": files,
+        "files": [{"path": files[0], "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": len(rows)}]}}
+
+
 def mcap_bag_as_db3(src, dst: Path) -> Path:
     """The bag ``src`` (an open :class:`payload_id.bag.reader.BagReader` of an MCAP bag)
-    copied into a Humble SQLite bag ``dst`` (a new directory): the same messages, log times and
-    QoS, and src's metadata.yaml with the storage entries changed, as ``ros2 bag convert``
-    would leave it."""
+    copied into a Humble SQLite bag ``dst`` (a new directory, ``<name>_0.db3`` and Humble's
+    version-5 metadata.yaml): the same messages, log times and QoS profiles, inserted in
+    log-time order as the recorder received them."""
     dst.mkdir()
     db3 = dst / f"{dst.name}_0.db3"
     qos = {item["topic_metadata"]["name"]: item["topic_metadata"]["offered_qos_profiles"]
            for item in src.metadata["topics_with_message_count"]}
     topics = [(t.name, t.msgtype, qos[t.name]) for t in src.topics.values()]
-    write_humble_db3(db3, topics, ((m.topic, m.log_time_ns, m.cdr) for m in src.messages()))
-    meta = dict(src.metadata)
-    meta["storage_identifier"] = "sqlite3"
-    meta["relative_file_paths"] = [db3.name]
-    meta["files"] = [{**f, "path": db3.name} for f in meta.get("files", [])]
-    (dst / "metadata.yaml").write_text(
-        yaml.safe_dump({"rosbag2_bagfile_information": meta}, sort_keys=False))
+    rows = [(m.topic, m.log_time_ns, m.cdr) for m in src.messages()]
+    write_humble_db3(db3, topics, rows)
+    (dst / "metadata.yaml").write_text(yaml.safe_dump(
+        humble_metadata(dst.name, [db3.name], topics, rows), sort_keys=False))
     return dst

@@ -3,6 +3,7 @@ AnyReader and the mcap package, damaged files, and a writer killed with SIGKILL.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -481,15 +482,40 @@ def test_sqlite3_bag_metadata_counts_and_unlisted_files(tmp_path: Path) -> None:
     reader.close()
 
 
-def test_damaged_sqlite3_file_gives_what_sqlite_reads_and_says_so(tmp_path: Path) -> None:
-    msgs = suite_messages()
-    good = write_humble_db3(tmp_path / "good.db3", [(t, SUITE[t][0], "") for t in SUITE], msgs)
-    data = bytearray(good.read_bytes())
+def _humble_suite_db3(path: Path) -> tuple[Path, list]:
+    """The suite in a Humble .db3 file, rows inserted in a shuffled order (so that row order
+    is not log-time order), and the messages in the order ros2 bag play gives them: by log
+    time, ties in row order."""
+    rows = suite_messages()
+    np.random.default_rng(0).shuffle(rows)
+    played = [rows[k] for k in sorted(range(len(rows)), key=lambda k: (rows[k][1], k))]
+    return write_humble_db3(path, [(t, SUITE[t][0], "") for t in SUITE], rows), played
+
+
+def _page_of(path: Path, name: str) -> int:
+    """The root page number of table or index ``name``."""
+    db = sqlite3.connect(path)
+    try:
+        return db.execute("SELECT rootpage FROM sqlite_master WHERE name = ?",
+                          (name,)).fetchone()[0]
+    finally:
+        db.close()
+
+
+def _overwrite_pages(path: Path, first: int, last: int, out: Path) -> Path:
     page = 4096
-    first, last = len(data) * 2 // 5 // page, len(data) * 3 // 5 // page
-    data[first * page:(last + 1) * page] = b"\xff" * ((last - first + 1) * page)
-    damaged = tmp_path / "damaged.db3"
-    damaged.write_bytes(bytes(data))
+    data = bytearray(path.read_bytes())
+    data[(first - 1) * page:last * page] = b"\xff" * ((last - first + 1) * page)
+    out.write_bytes(bytes(data))
+    return out
+
+
+def test_damaged_sqlite3_file_gives_what_sqlite_reads_and_says_so(tmp_path: Path) -> None:
+    """Table pages overwritten: the scan cannot count the table whole; what the table still
+    yields comes back in log-time order (rows were inserted shuffled), the rest is named."""
+    good, msgs = _humble_suite_db3(tmp_path / "good.db3")
+    n_pages = good.stat().st_size // 4096
+    damaged = _overwrite_pages(good, n_pages * 2 // 5, n_pages * 3 // 5, tmp_path / "damaged.db3")
     with pytest.warns(BagWarning, match=r"damaged.db3: SQLite cannot read the file whole "
                                         r"\(.*\); \d+ message\(s\) readable before the damage"):
         reader, got = read_all(damaged)
@@ -501,9 +527,127 @@ def test_damaged_sqlite3_file_gives_what_sqlite_reads_and_says_so(tmp_path: Path
     assert "an unknown number of the" in rep.summary()
     reader.close()
     cut = tmp_path / "cut.db3"
-    cut.write_bytes(good.read_bytes()[:page + 100])
+    cut.write_bytes(good.read_bytes()[:4096 + 100])
     with pytest.raises(BagError, match="SQLite cannot read .*cut.db3"):
         open_bag(cut)
+
+
+def test_a_damaged_timestamp_index_loses_nothing_and_is_reported(tmp_path: Path) -> None:
+    """The scan counts through the table, so a broken index shows only when reading: the
+    read goes on in row order from where it stopped, every message comes back in log-time
+    order, and the report says what happened (it had said ok, with half the messages)."""
+    good, msgs = _humble_suite_db3(tmp_path / "good.db3")
+    root = _page_of(good, "timestamp_idx")
+    damaged = _overwrite_pages(good, root, root, tmp_path / "index.db3")
+    reader = open_bag(damaged)
+    assert reader.report.ok  # nothing shows before reading
+    with pytest.warns(BagWarning, match="index.db3: reading in log-time order failed at its "
+                                        "start .*; the rest is read in row order"):
+        got = list(reader.messages())
+    assert [(m.topic, m.log_time_ns, m.cdr) for m in got] == msgs
+    assert not reader.report.ok and reader.report.lost_messages == 0
+    # a filtered and bounded read takes the same way (the problem was reported already)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        part = list(reader.messages("/payload/estimate", start_ns=1_200_000_017))
+    assert [m.log_time_ns for m in part] == [1_000_000_017 + k * 10**8 for k in range(2, 6)]
+    reader.close()
+
+
+def test_an_unreadable_large_message_is_skipped_counted_and_named(tmp_path: Path) -> None:
+    """Messages of 20 kB span overflow pages; one broken overflow chain loses that message
+    only: the others come back, the lost one is counted and its row named."""
+    big = [("/payload/eigenvalues", 1_000_000 + k, bytes([0, 1, 0, 0]) + bytes([k % 251]) * 20_000)
+           for k in range(60)]
+    good = write_humble_db3(tmp_path / "big.db3", [("/payload/eigenvalues",
+                                                    "std_msgs/msg/Float64MultiArray", "")], big)
+    data = bytearray(good.read_bytes())
+    mid = len(data) // 4096 // 2
+    data[mid * 4096:mid * 4096 + 4] = (0x7FFFFFFF).to_bytes(4, "big")  # next-overflow pointer
+    damaged = tmp_path / "overflow.db3"
+    damaged.write_bytes(bytes(data))
+    with pytest.warns(BagWarning) as caught:
+        reader, got = read_all(damaged)
+    text = "\n".join(str(w.message) for w in caught)
+    assert re.search(r"overflow.db3: (\d+) message\(s\) unreadable and skipped \(rows \d+", text)
+    lost = len(big) - len(got)
+    assert 1 <= lost <= 2 and reader.report.lost_messages == lost
+    assert f"{lost} message(s) counted when the bag was opened could not be read" in text
+    assert {(m.log_time_ns, m.cdr) for m in got} <= {(t, c) for _, t, c in big}
+    assert [m.log_time_ns for m in got] == sorted(m.log_time_ns for m in got)
+    # reading again reports and counts nothing twice
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(list(reader.messages())) == len(got)
+    assert reader.report.lost_messages == lost
+    reader.close()
+
+
+KILLED_WRITER = textwrap.dedent("""
+    import os, sqlite3, sys
+    sys.path.insert(0, sys.argv[1])
+    from sqlite_bags import HUMBLE_TABLES
+    db = sqlite3.connect(sys.argv[2], isolation_level=None)
+    db.execute("PRAGMA journal_mode=" + sys.argv[3])
+    # Humble's pragmas: synchronous OFF with journal_mode MEMORY, NORMAL with WAL
+    db.execute("PRAGMA synchronous=" + ("NORMAL" if sys.argv[3] == "WAL" else "OFF"))
+    db.execute("PRAGMA cache_size=" + sys.argv[4])  # 1: pages spill into the file mid-transaction
+    for stmt in HUMBLE_TABLES:
+        db.execute(stmt)
+    db.execute("INSERT INTO topics (name, type, serialization_format, offered_qos_profiles) "
+               "VALUES ('/joint_states', 'sensor_msgs/msg/JointState', 'cdr', '')")
+    for k in range(40):
+        if k % 10 == 0:
+            db.execute("BEGIN")
+        db.execute("INSERT INTO messages (timestamp, topic_id, data) VALUES (?, 1, ?)",
+                   (k, bytes(4) + os.urandom(100)))
+        if k % 10 == 9 and k < 30:
+            db.execute("COMMIT")
+    os._exit(0)  # killed inside the fourth transaction
+""")
+
+
+def _killed_writer(path: Path, journal_mode: str, cache_pages: int = 2000) -> None:
+    subprocess.run([sys.executable, "-c", KILLED_WRITER, str(ROOT / "test"), str(path),
+                    journal_mode, str(cache_pages)], check=True, timeout=60)
+
+
+@pytest.mark.parametrize("journal_mode", ["WAL", "MEMORY"])
+def test_sqlite3_recorder_killed_mid_transaction_gives_the_committed_messages(
+        tmp_path: Path, journal_mode: str) -> None:
+    """WAL (the 'resilient' preset: the committed transactions may all be in the -wal file)
+    and MEMORY (Humble's default): the 30 committed messages, nothing else; a file without a
+    -wal is opened immutable and nothing is created beside it."""
+    path = tmp_path / "run1_0.db3"
+    _killed_writer(path, journal_mode)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert ("run1_0.db3-wal" in before) == (journal_mode == "WAL")
+    reader, got = read_all(path)
+    assert [m.log_time_ns for m in got] == list(range(30)) and reader.report.ok
+    reader.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.parametrize("journal_mode", ["DELETE", "PERSIST"])
+def test_a_hot_rollback_journal_is_an_error_that_says_what_to_do(tmp_path: Path,
+                                                                 journal_mode: str) -> None:
+    """A recorder killed inside a transaction with an on-disk journal: reading the file as it
+    is could give the transaction's half-written pages; the error says how to roll it back,
+    and doing so gives the 30 committed messages."""
+    path = tmp_path / "run1_0.db3"
+    _killed_writer(path, journal_mode, cache_pages=1)
+    assert (tmp_path / "run1_0.db3-journal").read_bytes()[:1] != b"\0"  # hot: SQLite's test
+    with pytest.raises(BagError, match=r"hot rollback journal \(run1_0.db3-journal\).*Copy "
+                                       "run1_0.db3 and run1_0.db3-journal together"):
+        open_bag(path)
+    copy = tmp_path / "copy"  # what the message says to do
+    copy.mkdir()
+    for name in ("run1_0.db3", "run1_0.db3-journal"):
+        shutil.copy(tmp_path / name, copy / name)
+    sqlite3.connect(copy / "run1_0.db3").execute("PRAGMA quick_check").fetchall()
+    reader, got = read_all(copy / "run1_0.db3")
+    assert [m.log_time_ns for m in got] == list(range(30))
+    reader.close()
 
 
 def test_out_of_order_stamps_come_back_in_log_time_order(tmp_path: Path) -> None:

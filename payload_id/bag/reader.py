@@ -24,11 +24,12 @@ cannot, and accounts for it in :class:`ReadReport`:
 - every problem is listed in :attr:`BagReader.report` and announced once with
   :func:`warnings.warn` (category :class:`BagWarning`) when the bag is opened.
 
-A ``.db3`` file is read as rosbag2's SQLite storage lays it out (``topics`` and ``messages``
-tables, Humble's ``rosbag2_storage_default_plugins`` sqlite_storage.cpp; the
-``message_definitions`` table of Jazzy and newer gives the bag's own types). SQLite keeps its
-own consistency, so there is nothing to salvage: a file SQLite cannot read is an error, and a
-read that fails part way is a :class:`BagWarning` naming the file.
+A ``.db3`` file is read by :mod:`payload_id.bag.db3` as rosbag2's SQLite storage lays it out
+(Humble's sqlite_storage.cpp; Jazzy's ``message_definitions`` give the bag's own types): a file
+SQLite cannot read at all, or one with a hot rollback journal, is an error; damage met while
+reading (a broken index or page) is a :class:`BagWarning` and a problem in the report, the
+read goes on past it, and the messages the scan counted but could not be read are counted
+lost.
 
 Without a CRC (rosbags' own MCAP writer stores CRC 0) a flipped byte inside a message payload
 cannot be detected; files written by :class:`payload_id.bag.writer.BagWriter` (chunked
@@ -40,7 +41,6 @@ import heapq
 import mmap
 import os
 import re
-import sqlite3
 import struct
 import warnings
 import zlib
@@ -60,6 +60,8 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from payload_id.bag.db3 import SQLITE_INT_MAX as _SQLITE_INT_MAX
+from payload_id.bag.db3 import Db3File
 from payload_id.bag.writer import BagError, absolute_topic, cdr_header_ok
 
 __all__ = [
@@ -575,128 +577,46 @@ class _McapFile:
 _QOS_CACHE: dict[str, tuple[Qos, ...]] = {}
 
 
-#: SQLite integers are signed 64-bit
-_SQLITE_INT_MAX = 2**63 - 1
-
-
 class _Db3File:
-    """One file of rosbag2's SQLite storage (``.db3``): its topics, message definitions and
-    per-topic message counts are read once, in the shape of an MCAP file's scan (a channel per
-    row of ``topics``, a schema per message type); messages are queried on demand in
-    (timestamp, row id) order, the order rosbag2's own reader plays them
-    (sqlite_storage.cpp, prepare_for_reading). The ``offered_qos_profiles`` column (schema
-    version 2 on) and the ``message_definitions`` table (Jazzy on) are used when present."""
+    """A ``.db3`` file (:class:`payload_id.bag.db3.Db3File`) in the shape of an MCAP file's
+    scan: a channel per row of ``topics``, a schema per message type (encoding 'none' when the
+    file carries no definition, as Humble's: the default typestore decodes it)."""
 
     def __init__(self, index: int, path: Path) -> None:
         self.index = index
         self.path = path
-        self.scan = _FileScan(path)
-        self.size = path.stat().st_size
-        self.scan.size = self.size
-        try:  # read only: never creates, changes or journals the recording
-            self.db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True,
-                                      check_same_thread=False)
-        except sqlite3.Error as exc:
-            raise BagError(f"cannot open {path} as an SQLite database: {exc}") from None
+        self.file = Db3File(path)
+        self.size = self.file.size
+        self.scan = _FileScan(path, size=self.size)
 
     def close(self) -> None:
-        self.db.close()
+        self.file.close()
 
     def run_scan(self) -> _FileScan:
         s = self.scan
         if self.size == 0:
-            s.complete = False
             s.problems.append(f"{self.path.name}: file is empty (0 bytes); nothing was written "
                               "before the writer stopped")
             return s
-        try:
-            tables = {row[0] for row in self.db.execute(
-                "SELECT name FROM sqlite_master WHERE type = 'table'")}
-        except sqlite3.DatabaseError as exc:
-            raise BagError(f"SQLite cannot read {self.path} ({exc}): not an SQLite database, "
-                           "or damaged where it lists its tables") from None
-        if not {"topics", "messages"} <= tables:
-            raise BagError(f"{self.path} is an SQLite database without rosbag2's 'topics' and "
-                           f"'messages' tables (it has: {', '.join(sorted(tables)) or 'none'})")
-        try:
-            self._read_topics("message_definitions" in tables)
-            for topic_id, n in self.db.execute(
-                    "SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id"):
-                s.counts[topic_id] = n
-        except sqlite3.DatabaseError as exc:
-            s.complete = False
-            s.bytes_known = False
-            readable = self._count_readable()
-            s.problems.append(f"{self.path.name}: SQLite cannot read the file whole ({exc}); "
-                              f"{sum(readable.values())} message(s) readable before the "
-                              "damage, in row order, are given")
-            s.counts.clear()
-            s.counts.update(readable)
-            return s
-        s.complete = True
-        s.valid = self.size
-        return s
-
-    def _count_readable(self) -> dict[int, int]:
-        """Messages per topic id that the table itself yields, in row order, up to the first
-        unreadable page (the timestamp index is not used: it may be what is damaged)."""
-        counts: dict[int, int] = defaultdict(int)
-        try:
-            for (topic_id,) in self.db.execute("SELECT topic_id FROM messages NOT INDEXED"):
-                counts[topic_id] += 1
-        except sqlite3.DatabaseError:
-            pass
-        return counts
-
-    def _read_topics(self, with_definitions: bool) -> None:
-        s = self.scan
-        definitions: dict[str, tuple[str, str]] = {}
-        if with_definitions:
-            for msgtype, encoding, text in self.db.execute(
-                    "SELECT topic_type, encoding, encoded_message_definition "
-                    "FROM message_definitions ORDER BY id"):
-                definitions.setdefault(str(msgtype), (str(encoding), str(text)))
-        columns = {row[1] for row in self.db.execute("PRAGMA table_info(topics)")}
-        qos = "offered_qos_profiles" if "offered_qos_profiles" in columns else "''"
+        found = self.file.run_scan()
         schema_ids: dict[str, int] = {}
-        for topic_id, name, msgtype, fmt, profiles in self.db.execute(
-                f"SELECT id, name, type, serialization_format, {qos} FROM topics ORDER BY id"):
-            msgtype = str(msgtype)
-            if msgtype not in schema_ids:
-                # a schema per type, so that every topic has its type; encoding 'none' when the
-                # file carries no definition (Humble): the default typestore decodes it
-                encoding, text = definitions.get(msgtype, ("none", ""))
-                sid = schema_ids[msgtype] = len(schema_ids) + 1
-                s.schemas[sid] = Schema(id=sid, name=msgtype, encoding=encoding,
+        for topic in found.topics:
+            if topic.msgtype not in schema_ids:
+                encoding, text = topic.definition or ("none", "")
+                sid = schema_ids[topic.msgtype] = len(schema_ids) + 1
+                s.schemas[sid] = Schema(id=sid, name=topic.msgtype, encoding=encoding,
                                         data=text.encode())
-            s.channels[topic_id] = Channel(
-                id=topic_id, schema_id=schema_ids[msgtype], topic=str(name),
-                message_encoding=str(fmt),
-                metadata={"offered_qos_profiles": str(profiles)} if profiles else {})
-
-    def rows(self, topic_ids: set[int] | None, lo: int, hi: int
-             ) -> Iterator[tuple[int, int, int, bytes]]:
-        """(timestamp [ns], row id, topic id, data) with lo <= timestamp < hi, in (timestamp,
-        row id) order. A damaged file is read in row order up to the damage (what the scan
-        counted) and then sorted."""
-        where = "timestamp >= ? AND timestamp < ?"
-        args: list[int] = [max(lo, -_SQLITE_INT_MAX - 1), min(hi, _SQLITE_INT_MAX)]
-        if topic_ids is not None:
-            where += f" AND topic_id IN ({', '.join('?' * len(topic_ids))})"
-            args += sorted(topic_ids)
-        if self.scan.complete:
-            yield from self.db.execute(f"SELECT timestamp, id, topic_id, data FROM messages "
-                                       f"WHERE {where} ORDER BY timestamp, id", args)
-            return
-        readable = []
-        try:
-            for row in self.db.execute(f"SELECT timestamp, id, topic_id, data FROM messages "
-                                       f"NOT INDEXED WHERE {where}", args):
-                readable.append(row)
-        except sqlite3.DatabaseError:
-            pass  # the damage, reported when the bag was opened
-        readable.sort(key=lambda r: (r[0], r[1]))
-        yield from readable
+            s.channels[topic.id] = Channel(
+                id=topic.id, schema_id=schema_ids[topic.msgtype], topic=topic.name,
+                message_encoding=topic.serialization_format,
+                metadata=({"offered_qos_profiles": topic.offered_qos_profiles}
+                          if topic.offered_qos_profiles else {}))
+        s.counts.update(found.counts)
+        s.problems.extend(found.problems)
+        s.complete = found.complete
+        s.bytes_known = found.complete
+        s.valid = self.size if found.complete else 0
+        return s
 
 
 def _type_refs(spec: Any) -> Iterator[str]:
@@ -753,6 +673,8 @@ class BagReader:
         self.report = ReadReport()
         self._default_store = typestore
         self._files: list[Any] = []  # _McapFile or _Db3File, one per storage file
+        #: (file, topic id) -> messages of a .db3 file that a whole read could not return
+        self._db3_missing: dict[tuple[int, int], int] = {}
         self._storage = "mcap"
         self._compression_mode = ""
         #: messages whose per-message compression could not be undone: (file, record offset,
@@ -1150,28 +1072,30 @@ class BagReader:
 
     def _merge_db3(self, wanted, lo, hi, topic_type, unzstd, decoder) -> Iterator[BagMessage]:
         """The messages of the ``.db3`` files merged into log-time order (ties: file order,
-        then row id)."""
+        then row id; within one file the order ``ros2 bag play`` plays it). A read over the
+        whole time range is checked against the counts of the scan: what could not be read is
+        reported and counted lost."""
 
         def rows(f: _Db3File, topic_ids: set[int] | None) -> Iterator[tuple[Any, ...]]:
-            try:
-                for t, row, topic_id, data in f.rows(topic_ids, lo, hi):
-                    yield t, f.index, row, topic_id, data
-            except sqlite3.DatabaseError as exc:
-                warnings.warn(BagWarning(f"{f.path.name}: SQLite stopped reading it ({exc}); "
-                                         "its later messages are missing"), stacklevel=3)
+            for t, row, topic_id, data in f.file.rows(topic_ids, lo, hi, self._read_problem):
+                yield t, f.index, row, topic_id, data
 
         streams = []
+        requested: dict[int, set[int]] = {}
         for f in self._files:
             channels = f.scan.channels
-            topic_ids = None if wanted is None else {
-                cid for cid, ch in channels.items() if ch.topic in wanted}
-            if topic_ids is None or topic_ids:
-                streams.append(rows(f, topic_ids))
+            topic_ids = {cid for cid, ch in channels.items()
+                         if wanted is None or ch.topic in wanted}
+            if topic_ids:
+                requested[f.index] = topic_ids
+                streams.append(rows(f, None if wanted is None else topic_ids))
+        read: dict[tuple[int, int], int] = defaultdict(int)
         for t, fidx, row, topic_id, data in heapq.merge(*streams):
             f = self._files[fidx]
             ch = f.scan.channels.get(topic_id)
             if ch is None:  # counted when the bag was opened
                 continue
+            read[fidx, topic_id] += 1
             data = bytes(data)
             if unzstd:
                 try:
@@ -1182,6 +1106,40 @@ class BagReader:
                         f"time {t} ns): {exc}")
                     continue
             yield BagMessage(ch.topic, topic_type.get(ch.topic, ""), t, data, decoder)
+        if lo < 0 and hi >= _SQLITE_INT_MAX:
+            self._account_db3(requested, read)
+
+    def _read_problem(self, text: str) -> None:
+        """A problem met while reading a ``.db3`` file: reported (once) and warned."""
+        rep = self.report
+        if text in rep.problems:
+            return
+        rep.problems.append(text)
+        rep.complete = False
+        rep.bytes_known = False
+        warnings.warn(BagWarning(text), stacklevel=4)
+
+    def _account_db3(self, requested: dict[int, set[int]], read: dict[tuple[int, int], int]
+                     ) -> None:
+        """After a read of the whole time range: messages the scan counted but the read did
+        not return are lost (each counted once, however often the bag is read)."""
+        rep = self.report
+        for fidx, topic_ids in requested.items():
+            f = self._files[fidx]
+            missing = {}
+            for tid in topic_ids:
+                gone = f.scan.counts.get(tid, 0) - read.get((fidx, tid), 0)
+                new = gone - self._db3_missing.get((fidx, tid), 0)
+                if new > 0:
+                    self._db3_missing[fidx, tid] = gone
+                    missing[f.scan.channels[tid].topic] = gone
+                    rep.lost_messages = (rep.lost_messages or 0) + new
+                    rep.messages -= new
+            if missing:
+                self._read_problem(
+                    f"{f.path.name}: {sum(missing.values())} message(s) counted when the bag "
+                    "was opened could not be read ("
+                    + ", ".join(f"{n} on {topic}" for topic, n in sorted(missing.items())) + ")")
 
     def check_types(self, expected: Mapping[str, str], *, require_present: bool = False,
                     strict: bool = False) -> list[TypeMismatch]:
