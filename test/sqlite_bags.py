@@ -50,7 +50,7 @@ def write_humble_db3(path: Path, topics: Iterable[tuple[str, str, str]],
     return path
 
 
-def humble_metadata(name: str, files: list[str], topics: Iterable[tuple[str, str, str]],
+def humble_metadata(files: list[str], topics: Iterable[tuple[str, str, str]],
                     rows: list[tuple[str, int, bytes]]) -> dict:
     """metadata.yaml of Humble's rosbag2 (``BagMetadata``, version 5, bag_metadata.hpp) for
     an SQLite bag of one file holding ``rows``."""
@@ -84,5 +84,5 @@ def mcap_bag_as_db3(src, dst: Path) -> Path:
     rows = [(m.topic, m.log_time_ns, m.cdr) for m in src.messages()]
     write_humble_db3(db3, topics, rows)
     (dst / "metadata.yaml").write_text(yaml.safe_dump(
-        humble_metadata(dst.name, [db3.name], topics, rows), sort_keys=False))
+        humble_metadata([db3.name], topics, rows), sort_keys=False))
     return dst

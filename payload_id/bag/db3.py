@@ -11,7 +11,9 @@ The file is opened read-only and, when no write-ahead log or journal lies beside
 immutable: SQLite then creates no ``-shm``/``-wal`` file beside the recording and needs no
 write access to its directory. A bag whose recorder was killed in WAL mode (the ``resilient``
 storage preset) leaves a ``-wal`` file holding the last transactions: it is read through it
-(SQLite needs to create a ``-shm`` file beside it). A hot rollback journal (a recorder killed
+(SQLite needs to create a ``-shm`` file beside it). A file that a recorder is still writing
+(without a log) is read as it stands; pages it rewrites meanwhile show as damage (below). A hot
+rollback journal (a recorder killed
 inside a transaction with ``journal_mode`` DELETE, TRUNCATE or PERSIST; Humble's default keeps
 the journal in memory) must be rolled back first, which needs write access: that is an error
 saying how.
