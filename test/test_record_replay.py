@@ -545,9 +545,13 @@ def test_the_reference_bag_as_ros2_humbles_default_sqlite3_storage_replays_equal
     assert ([(w.stamp_ns, w.mass, w.inertia, w.status) for w in from_db3.windows]
             == [(w.stamp_ns, w.mass, w.inertia, w.status) for w in from_mcap.windows])
     cmp = from_db3.compare_live()
-    assert cmp.equal() and cmp.statuses_compared == 4 and cmp.covariances_compared == 4
+    assert cmp.statuses_compared == 4 and cmp.covariances_compared == 4
+    # bit for bit on the stack the bag was made with, to rounding on another (Humble's)
+    expected = "equal" if cmp.live_stack == cmp.replay_stack else "rounding"
+    assert cmp.verdict() == expected, cmp.summary()
     assert cli.main(["replay", str(db3_bag), "--method", "modal"]) == 0
-    assert "EQUAL" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "; EQUAL" in out and "DIFFERENT" not in out, out
 
 
 def test_a_bag_recorded_across_a_simulator_restart_replays_as_the_live_node_saw_it(
