@@ -169,14 +169,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except IdentificationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    json_error = None
     if args.json:  # first: a reader of stdout that goes away must not lose it
         try:
             Path(args.json).write_text(json.dumps(est.to_dict(), indent=2))
         except OSError as exc:
-            print(_format_estimate(est))
-            print(f"error: cannot write {args.json}: {exc}", file=sys.stderr)
-            return 1
+            json_error = exc
     print(_format_estimate(est))
+    if json_error is not None:
+        print(f"error: cannot write {args.json}: {json_error}", file=sys.stderr)
+        return 1
     if args.json:
         print(f"wrote {args.json}")
     return 0 if est.status != "ERROR" else 1

@@ -1006,6 +1006,17 @@ class BagReader:
             if len(self._undecompressed) > before:
                 self._report_undecompressed(len(self._undecompressed) - before)
 
+    def _uncompressed(self, unzstd: Callable[[bytes], bytes], data: bytes,
+                      key: tuple[int, int, int], where: Callable[[], str]) -> bytes | None:
+        """A message's bytes with its per-message compression undone; ``None`` when that
+        fails, noted under ``key`` (file, record, index) with ``where()`` it is, for
+        :meth:`_report_undecompressed`."""
+        try:
+            return unzstd(data)
+        except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and kin
+            self._undecompressed.setdefault(key, f"{where()}: {exc}")
+            return None
+
     def _report_undecompressed(self, new: int) -> None:
         """Count the newly found undecompressable messages as lost (not readable) and keep one
         problem line for all of them."""
@@ -1046,15 +1057,12 @@ class BagReader:
                         continue
                     if not lo <= m.log_time < hi:
                         continue
-                    data = m.data
-                    if unzstd:
-                        try:
-                            data = unzstd(data)
-                        except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and kin
-                            self._undecompressed.setdefault(
-                                (fidx, off, k), f"{f.path.name}: message {k} of the record at "
-                                f"byte {off} ({ch.topic}, log time {m.log_time} ns): {exc}")
-                            continue
+                    data = m.data if unzstd is None else self._uncompressed(
+                        unzstd, m.data, (fidx, off, k), lambda: (
+                            f"{f.path.name}: message {k} of the record at byte {off} "
+                            f"({ch.topic}, log time {m.log_time} ns)"))
+                    if data is None:
+                        continue
                     bm = BagMessage(ch.topic, topic_type.get(ch.topic, ""), m.log_time, data,
                                     decoder)
                     batch.append((m.log_time, fidx, off, k, bm))
@@ -1096,15 +1104,11 @@ class BagReader:
             if ch is None:  # counted when the bag was opened
                 continue
             read[fidx, topic_id] += 1
-            data = bytes(data)
-            if unzstd:
-                try:
-                    data = unzstd(data)
-                except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and kin
-                    self._undecompressed.setdefault(
-                        (fidx, row, 0), f"{f.path.name}: message row {row} ({ch.topic}, log "
-                        f"time {t} ns): {exc}")
-                    continue
+            data = bytes(data) if unzstd is None else self._uncompressed(
+                unzstd, bytes(data), (fidx, row, 0), lambda: (
+                    f"{f.path.name}: message row {row} ({ch.topic}, log time {t} ns)"))
+            if data is None:
+                continue
             yield BagMessage(ch.topic, topic_type.get(ch.topic, ""), t, data, decoder)
         if lo < 0 and hi >= _SQLITE_INT_MAX:
             self._account_db3(requested, read)

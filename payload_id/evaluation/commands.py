@@ -158,8 +158,7 @@ def register(subparsers) -> None:
         description="Monte Carlo study of the paper chain, modal, ML, RLS, APSA and batch LS; "
                     "writes DIR/report.md, DIR/results.json and DIR/fig*.png.")
     r.add_argument("--runs", type=positive_int, default=100,
-                   help="noisy runs per case (default 100; the "
-                   "paper used 10)")
+                   help="noisy runs per case (default 100; the paper used 10)")
     r.add_argument("--out", default="reproduce", help="output directory (default ./reproduce)")
     r.add_argument("--seed", type=nonnegative_int, default=0,
                    help="run i uses noise seed SEED + i (default 0)")
