@@ -775,3 +775,34 @@ def test_single_blas_thread_contexts_of_two_threads_do_not_overlap():
     assert events == ["other waits", "main leaves", "other inside"]
     assert seen == {"nested": {1}, "other": {1}}
     assert counts() == before
+
+
+@pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
+def test_a_window_shorter_than_the_slowest_period_says_so_when_it_fails(method):
+    """0.12 s is 0.56 of the 0.2135 s period of the paper plant's first flexible mode: with 5 %
+    noise every method fails, each for its own reason, and the length is named beside it.
+    Noise-free the same window is identified (no note), and a 0.3 s window that is WARN or
+    ERROR for other reasons gets no note (it lasts 1.4 periods)."""
+    s = full_state_sensors(2)
+    r = simulate(ManipulatorModel(PAPER_PLANT), s, PaperBurst(), 0.3, 1e-3)
+    cfg = IdentifierConfig(PAPER_PLANT, s, method=method)
+    period = 2 * math.pi / ManipulatorModel(PAPER_PLANT).natural_frequencies[1]
+    assert period == pytest.approx(0.2135, abs=1e-4)
+
+    def win(n, noise):
+        y = add_noise(r.y[:, :n], noise, 3)[0] if noise else r.y[:, :n]
+        return Window(r.t[:n], r.tau[:n], y, s.names)
+
+    short = identify(win(120, 0.05), cfg)
+    assert short.status == ERROR and math.isnan(short.mass)
+    note = [x for x in short.reasons if "shorter than one period" in x]
+    assert len(note) == 1 and short.reasons[-1] == note[0], short.reasons
+    assert "0.12 s, 120 samples" in note[0] and "0.2135 s" in note[0], note
+    assert len(short.reasons) >= 2   # the method's own reason stays, first
+    assert short.quality["window_periods"] == pytest.approx(0.12 / period, rel=1e-9)
+    clean = identify(win(120, 0.0), cfg)
+    assert clean.status == OK and "window_periods" not in clean.quality, clean.reasons
+    longer = identify(win(300, 0.05), cfg)
+    assert not any("shorter than one period" in x for x in longer.reasons), longer.reasons
+    if longer.status != OK:
+        assert longer.quality["window_periods"] == pytest.approx(0.3 / period, rel=1e-9)

@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from payload_id.identification.era import EraResult, era, select_order
-from payload_id.identification.estimate import ERROR, WARN, Estimate, IdentificationError, chi2_limit
+from payload_id.identification.estimate import ERROR, OK, WARN, Estimate, IdentificationError, chi2_limit
 from payload_id.identification.modal import extract_modes
 from payload_id.identification.okid import OkidResult, okid
 from payload_id.identification.payload import (MODE_AGREEMENT_FLOOR, mode_consistency,
@@ -78,7 +78,8 @@ MISMATCH_FLOOR = 1e-5
 class IdentifierConfig:
     """Prior knowledge and settings of the identifier.
 
-    plant: the link (L, rho, E, I, n_modes, coefficients); its payload fields are not used.
+    plant: the link (L, rho, E, I, n_modes, coefficients); its payload fields are not used to
+    identify, only as the prior of the window-length note (:func:`note_short_window`).
     observer_order: OKID p; None = the smallest p with p m >= 2N (deadbeat observer possible),
     which keeps the observer least squares unique for the paper's single-sinusoid input. era_alpha/era_beta: Hankel block rows/columns. order: ERA model
     order, None = the largest singular-value gap (checked against the model's 2N).
@@ -383,9 +384,53 @@ def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRea
     return PaperRealization(u, ys, u_scale, y_scale, ok, real)
 
 
+def slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:
+    """Period [s] of the lowest flexible mode of the configured link carrying the payload
+    (mass [kg], inertia [kg m^2]): 2 pi / omega_2 (0 when the plant has no flexible mode)."""
+    omega = config.model.natural_frequencies_at(mass, inertia)
+    flexible = [w for w in omega if w > config.rigid_frequency]
+    return 2.0 * math.pi / min(flexible) if flexible else 0.0
+
+
+def note_short_window(window: Window, config: IdentifierConfig, est: Estimate) -> None:
+    """When ``est`` is not OK and the window lasts less than one period of the slowest
+    flexible mode (at the payload in ``config.plant``, the prior), say so beside the other
+    reasons, at the estimate's own status: under noise such a window cannot resolve that
+    mode, and the method's own reason ("mode not seen above the noise", "no positive
+    payload", "uninformative") does not name the cause. Noise-free, shorter windows can
+    still identify exactly, so the length alone is never an error. Also stores the window's
+    length in those periods as ``quality["window_periods"]``."""
+    K = window.n_samples
+    if est.status == OK or K < 2 or window.t.shape != (K,):
+        return
+    first, last = float(window.t[0]), float(window.t[-1])
+    if not (math.isfinite(first) and math.isfinite(last) and last > first):
+        return
+    length = (last - first) * K / (K - 1)       # K samples of dt each
+    mass, inertia = config.plant.payload_mass, config.plant.payload_inertia
+    period = slowest_period(config, mass, inertia)
+    if not period > 0:
+        return
+    est.quality["window_periods"] = length / period
+    if length < period:
+        est.flag(est.status, f"the window ({length:.4g} s, {K} samples) is shorter than one "
+                 f"period of the slowest flexible mode ({period:.4g} s with the configured "
+                 f"plant's payload, {mass:g} kg and {inertia:g} kg m^2): under noise it cannot resolve "
+                 f"that mode; use windows of at least {period:.3g} s")
+
+
 def identify(window: Window, config: IdentifierConfig) -> Estimate:
     """Identify the payload (m_e, J_e) from one window. Never returns a silent wrong answer:
-    the Estimate's status is ERROR (with NaN values) or WARN with the reasons when in doubt."""
+    the Estimate's status is ERROR (with NaN values) or WARN with the reasons when in doubt
+    (and, when the window is shorter than the slowest flexible mode's period, a reason that
+    says so: :func:`note_short_window`)."""
+    est = _identify(window, config)
+    note_short_window(window, config, est)
+    return est
+
+
+def _identify(window: Window, config: IdentifierConfig) -> Estimate:
+    """:func:`identify` before the window-length note: the configured method."""
     if config.method == "modal":
         from payload_id.identification.robust import identify_modal
         return identify_modal(window, config)

@@ -62,7 +62,7 @@ from payload_id.config import (
 )
 from payload_id.identification.estimate import ERROR, OK, WARN, Estimate
 from payload_id.identification.pipeline import (STAMP_STEP_TOLERANCE, IdentifierConfig, Window,
-                                                identify)
+                                                identify, slowest_period)
 from payload_id.nodes.alignment import (
     AlignmentCounters,
     ChannelMap,
@@ -202,7 +202,7 @@ class IdentifierNode:
                 f"era_alpha + era_beta + 2 = {era_need} samples do not fit in the window "
                 f"({self.window_samples} samples): every window would fail; lower "
                 "identification.era_alpha/era_beta or lengthen window"))
-        slowest = _slowest_period(self.config, p["nominal_payload_mass"],
+        slowest = slowest_period(self.config, p["nominal_payload_mass"],
                                   p["nominal_payload_inertia"])
         if p["window"] < slowest:
             raise ParameterError("window", f"{p['window']} s is shorter than one period of the "
@@ -623,14 +623,6 @@ def diagnostic_status_name(full_name: str) -> str:
     naming with its ``use_fqn`` option (``<fully qualified node name>: <task>``), the form that
     keeps identifiers in several namespaces apart on the global ``/diagnostics``."""
     return f"{full_name}: payload estimate"
-
-
-def _slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:
-    """Period [s] of the lowest flexible mode of the link carrying the payload (mass [kg],
-    inertia [kg m^2])."""
-    omega = config.model.natural_frequencies_at(mass, inertia)
-    flexible = [w for w in omega if w > config.rigid_frequency]
-    return 2.0 * math.pi / min(flexible) if flexible else 0.0
 
 
 def _result(fut: Future, timeout: float | None = None) -> tuple[Estimate, float]:
