@@ -59,6 +59,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from payload_id.arguments import nonnegative_int, positive_int
+from payload_id.extras import install_hint
 from payload_id.ros.processes import NodePair, cpu_seconds, node_env, run_node_pair, simulator_stop
 from payload_id.ros.runtime import SIMULATION_STARTS
 
@@ -1299,7 +1300,7 @@ def dds_run(rtf: float, duration: float, method: str, noise: float, blas: int, w
 
 def bench_dds(plan: Plan, blas: int, workdir: Path, log: _Log) -> dict[str, Any]:
     if importlib.util.find_spec("cyclonedds") is None:
-        return {"not_measured": "cyclonedds is not importable (pip install 'payload_id[dds]')"}
+        return {"not_measured": f"cyclonedds is not importable ({install_hint('dds')})"}
     runs = []
     domains = random.sample(range(100, 201), len(plan.dds_runs))
     for (rtf, dur), dom in zip(plan.dds_runs, domains):
@@ -1375,7 +1376,7 @@ def bench_replay(plan: Plan, bag: Path | None, workdir: Path, log: _Log) -> dict
         return {"not_measured": "payload_id.bag.replay does not exist (no `payload-id replay`)"}
     for dep in ("rosbags", "mcap"):
         if importlib.util.find_spec(dep) is None:
-            return {"not_measured": f"{dep} is not importable (pip install 'payload_id[bag]')"}
+            return {"not_measured": f"{dep} is not importable ({install_hint('bag')})"}
     from payload_id.bag.replay import replay
 
     source = "given with --bag" if bag else "reference bag in bags/"

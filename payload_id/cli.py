@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from payload_id.arguments import nonnegative_float, nonnegative_int, positive_float, positive_int
+from payload_id.extras import missing_extra
 from payload_id.outputs import output_problem
 
 #: exit status when stdout's reader went away (128 + SIGPIPE, as a shell reports it)
@@ -45,17 +46,49 @@ def load_data(path: str | Path) -> dict[str, np.ndarray]:
         raise DataFileError(f"{path}: cannot be read as a .npz/.csv record: {exc}") from None
 
 
+def _npz_column(path: Path, key: str, arr: np.ndarray) -> np.ndarray:
+    """One .npz array as a column of float samples: (K,), or (K, 1) / (1, K) as MATLAB and
+    column-vector code save them; anything else is named."""
+    if arr.dtype.kind == "c":
+        raise DataFileError(f"{path}: array {key!r} holds complex values: samples must be real")
+    if arr.dtype.kind not in "biuf":
+        raise DataFileError(f"{path}: array {key!r} is not numeric (dtype {arr.dtype}): every "
+                            "array must be a column of samples (t, tau, one per channel)")
+    if arr.ndim == 2 and 1 in arr.shape:
+        arr = arr.reshape(-1)
+    if arr.ndim != 1:
+        raise DataFileError(f"{path}: array {key!r} has shape {arr.shape}: every array must be "
+                            "one column of samples, shape (K,) or (K, 1)")
+    return arr.astype(float)
+
+
 def _read_data(path: Path) -> dict[str, np.ndarray]:
     if path.suffix == ".npz":
         with np.load(path, allow_pickle=False) as z:
-            data = {k: np.asarray(z[k], dtype=float) for k in z.files}
+            data = {k: _npz_column(path, k, z[k]) for k in z.files}
     elif path.suffix == ".csv":
-        with path.open(newline="") as fh:
+        # utf-8-sig: a byte-order mark (spreadsheet exports) is not part of the first name
+        with path.open(newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
+            header_line = 0
+            for header_line, header in enumerate(reader, start=1):
+                if not (header and header[0].lstrip().startswith("#")):
+                    break   # comment lines before the header are skipped
+            else:
+                raise DataFileError(f"{path} is empty")
+            header = [h.strip() for h in header]
+            if len(header) == 1 and any(sep in header[0] for sep in ";\t"):
+                sep = ";" if ";" in header[0] else "tab"
+                raise DataFileError(f"{path}:{header_line}: the columns are separated by "
+                                    f"{sep!r}: a .csv record must use ',' ({header[0][:60]!r})")
             try:
-                header = [h.strip() for h in next(reader)]
-            except StopIteration:
-                raise DataFileError(f"{path} is empty") from None
+                float(header[0])
+            except ValueError:
+                pass
+            else:
+                raise DataFileError(f"{path}:{header_line}: the first row holds numbers, not "
+                                    "the column names: it must name the columns (t, tau and "
+                                    "one per sensor channel)")
             seen: dict[str, int] = {}
             for col, h in enumerate(header, start=1):
                 if h in seen:
@@ -63,7 +96,7 @@ def _read_data(path: Path) -> dict[str, np.ndarray]:
                                         f"{seen[h]} and {col})")
                 seen[h] = col
             rows = []
-            for lineno, row in enumerate(reader, start=2):
+            for lineno, row in enumerate(reader, start=header_line + 1):
                 if len(row) != len(header):
                     raise DataFileError(f"{path}:{lineno}: {len(row)} values, header has "
                                         f"{len(header)} columns")
@@ -96,6 +129,11 @@ def check_sample_rate(path: str | Path, t: np.ndarray, rate: float, source: str)
     if not step > 0:
         raise DataFileError(f"{path}: the time column t does not increase (from {t[0]:.9g} to "
                             f"{t[-1]:.9g} s)")
+    steps = np.diff(t)
+    if float(np.max(np.abs(steps - step))) > STAMP_STEP_TOLERANCE * step:
+        # uneven (a restart, dropped rows, two records joined): the mean step is no sample
+        # rate; the identification names the worst step and where it is
+        return
     if abs(step * rate - 1.0) > STAMP_STEP_TOLERANCE:
         raise DataFileError(
             f"{path}: the time column t steps by {step:.6g} s ({1.0 / step:.6g} Hz), but "
@@ -143,7 +181,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from payload_id.nodes.params import ParameterError
 
     overrides = {"identification.method": args.method} if args.method else {}
-    problem = output_problem(args.json)
+    problem = output_problem(args.json, (".json",))
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -182,6 +220,42 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.json:
         print(f"wrote {args.json}")
     return 0 if est.status != "ERROR" else 1
+
+
+def _available_memory() -> float | None:
+    """Bytes this process may still allocate: the free physical memory, or the address-space
+    limit (``ulimit -v``) when lower; None where neither is known."""
+    import os
+
+    limits = []
+    try:
+        limits.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        pass
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY:
+            limits.append(soft)
+    except (ImportError, OSError, ValueError):
+        pass
+    return float(min(limits)) if limits else None
+
+
+def _record_too_large(duration: float, dt: float, channels: int, n_modes: int) -> str | None:
+    """Why a record of ``duration`` [s] at ``dt`` [s] cannot be simulated here: the samples of
+    its states, outputs, time and torque (8 bytes each, four copies while it is simulated,
+    noised and written) do not fit in the memory left (None: they fit, or it is unknown)."""
+    samples = duration / dt
+    need = samples * (channels + 2 + 2 * (1 + n_modes)) * 8 * 4
+    free = _available_memory()
+    if free is None or need <= free:
+        return None
+    gib = 1024.0 ** 3
+    return (f"a {duration:g} s record at {1 / dt:g} Hz is {samples:.3g} samples, about "
+            f"{need / gib:.3g} GiB to simulate: more than the {free / gib:.3g} GiB this "
+            "process can allocate; simulate a shorter record")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -223,10 +297,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     linear = not args.nonlinear and (args.linear or "linear" not in raw or params["linear"])
     duration = args.duration or params["duration"] or DEFAULT_RECORD_S
     dt = 1.0 / params["sample_rate"]
+    problem = _record_too_large(duration, dt, len(sensors), plant.n_modes)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     try:
         r = simulate(ManipulatorModel(plant), sensors, excitation, duration, dt, linear=linear)
     except ValueError as exc:  # a duration shorter than one sample
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"error: not enough memory to simulate {duration:g} s at {1 / dt:g} Hz: "
+              "simulate a shorter record", file=sys.stderr)
         return 2
     y, _ = add_noise(r.y, params["noise_level"], params["seed"])
     save_data(args.out, r.t, r.tau, {n: y[i] for i, n in enumerate(sensors.names)})
@@ -283,7 +365,7 @@ def _markdown_sensitivity(rows: list[dict]) -> str:
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     from payload_id.identification.pipeline import METHODS
 
-    problem = output_problem(args.markdown)
+    problem = output_problem(args.markdown, (".md",))
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -423,27 +505,6 @@ def _register_modules(sub) -> None:
                 raise
             continue
         mod.register(sub)
-
-
-#: third-party packages of the optional extras (setup.py extras_require) -> the extra
-OPTIONAL_PACKAGES = {"mcap": "bag", "rosbags": "bag", "zstandard": "bag", "cyclonedds": "dds",
-                     "matplotlib": "plot", "mdof": "bench", "nfoursid": "bench"}
-
-
-def missing_extra(exc: ModuleNotFoundError) -> str | None:
-    """``pip install 'payload_id[EXTRA]'`` advice when ``exc`` is a missing optional package."""
-    import importlib.util
-
-    root = (exc.name or "").split(".")[0]
-    extra = OPTIONAL_PACKAGES.get(root)
-    try:
-        absent = extra is not None and importlib.util.find_spec(root) is None
-    except (ImportError, ValueError):
-        absent = True
-    if not absent:  # installed but broken (a missing submodule): the real error, not advice
-        return None
-    return (f"this command needs {root}, part of the '{extra}' extra: pip install "
-            f"'payload_id[{extra}]' (or, from a clone, pip install '.[{extra}]'); {exc}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -448,9 +448,17 @@ def load_identifier_params(path: str | Path | None, node_name: str = "identifier
                            overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The identification's parameters (plant, sensors, ``identification.*``,
     ``sample_rate``) of a ROS 2 params file (``/**`` and ``identifier`` sections), resolved
-    and range-checked as the node resolves them."""
+    and range-checked as the node resolves them.
+
+    Every name in those sections is checked as the identifier node checks it, also the node's
+    own (``window``, ``hop``, ...) that identification does not use: a misspelled key
+    (``plant.densty``, ``identification.methd``) is a :class:`ParameterError`, not a default
+    silently used in its place."""
+    from payload_id.nodes.identifier import IdentifierNode
+
     raw = load_params_file(find_msg_config(str(path)), node_name) if path else {}
     raw.update(overrides or {})
+    resolve(IdentifierNode.PARAMETERS, raw)  # the node's names: raises on an unknown one
     specs = PLANT_PARAMETERS + SENSOR_PARAMETERS + IDENTIFICATION_PARAMETERS + TIME_PARAMETERS
     known = {s.name for s in specs}
     return resolve(specs, {k: v for k, v in raw.items() if k in known})

@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from payload_id.arguments import finite_float, nonnegative_float, nonnegative_int, positive_float
+from payload_id.extras import install_hint
 from payload_id.ros.processes import node_env, param_args, simulator_stop, start_node, stop_process
 
 __all__ = ["DemoResult", "default_method", "register", "run_demo"]
@@ -518,7 +519,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     try:
         import cyclonedds  # noqa: F401
     except ImportError:
-        print("error: the demo needs cyclonedds (pip install 'payload_id[dds]'); "
+        print(f"error: the demo needs cyclonedds ({install_hint('dds')}); "
               "`payload-id demo-inprocess` runs without it", file=sys.stderr)
         return 2
     try:

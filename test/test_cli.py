@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 
@@ -104,10 +105,21 @@ def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
     for args in (["replay", str(tmp_path / "bag")], ["record", str(tmp_path / "out")]):
         r = run(*args)
         assert r.returncode == 2, (args, r.stderr)
-        assert "part of the 'bag' extra: pip install 'payload_id[bag]'" in r.stderr, r.stderr
+        assert "part of the 'bag' extra: pip install '.[bag]' in the payload_id clone" \
+            in r.stderr, r.stderr
         assert "Traceback" not in r.stderr
     r = run("demo")  # the same status as the other commands that miss an extra
-    assert r.returncode == 2 and "pip install 'payload_id[dds]'" in r.stderr, r.stderr
+    assert r.returncode == 2 and "pip install '.[dds]' in the payload_id clone" in r.stderr, \
+        r.stderr
+    # the node executables without cyclonedds: exit 2 too; with --dds the message is about
+    # cyclonedds alone (rclpy was not tried), without it about both runtimes
+    exe = code.replace("from payload_id.cli import main", "from payload_id.ros.executables import main")
+    for args, text in ((["identifier", "--dds"], "--dds needs cyclonedds"),
+                       (["simulator"], "neither rclpy nor cyclonedds")):
+        r = subprocess.run([sys.executable, "-c", exe, *args], capture_output=True, text=True,
+                           timeout=120, cwd=tmp_path, env=env)
+        assert r.returncode == 2 and text in r.stderr and "'.[dds]'" in r.stderr, (args, r.stderr)
+        assert "Traceback" not in r.stderr
     csv = tmp_path / "rec.csv"
     assert run("simulate", str(csv)).returncode == 0 and csv.exists()
     # an installed package that fails inside (here a missing submodule) is a real error, not
@@ -258,3 +270,100 @@ def test_a_closed_stdout_pipe_ends_the_command_quietly(tmp_path):
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141 and "Traceback" not in err, err
     assert json.loads(out.read_text())["status"] == "OK"           # written before printing
+
+
+def test_report_outputs_keep_their_suffix_and_so_off_the_inputs(tmp_path):
+    # `--json rec.csv` had replaced the record with the estimate, `replay BAG --json
+    # BAG/x.mcap` the recording: a report output must have its own suffix, checked before work
+    rec = tmp_path / "rec.csv"
+    assert run("simulate", str(rec)).returncode == 0
+    before = rec.read_bytes()
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag_0.mcap").write_bytes(b"not touched")
+    for args, target in ((["identify", str(rec), "--json", str(rec)], rec),
+                         (["replay", str(bag), "--json", str(bag / "bag_0.mcap")],
+                          bag / "bag_0.mcap"),
+                         (["sensitivity", "--seeds", "2", "--markdown", str(rec)], rec)):
+        r = run(*args)
+        assert r.returncode == 2, (args, r.stdout, r.stderr)
+        assert f"{target}: expected a ." in r.stderr and "is not overwritten" in r.stderr, r.stderr
+    assert rec.read_bytes() == before and (bag / "bag_0.mcap").read_bytes() == b"not touched"
+    out = tmp_path / "est.json"
+    out.write_text("{}")   # an earlier report of the same kind is replaced
+    assert run("identify", str(rec), "--method", "modal", "--json", str(out)).returncode == 0
+    assert '"mass"' in out.read_text()
+
+
+def test_identify_refuses_a_misspelled_params_file_key_as_the_node_does(tmp_path):
+    # `densty: 20.5` had been dropped silently: identify used the default density and gave an
+    # OK estimate 3.4 SD off, while replay and the nodes refused the file
+    src = Path(__file__).resolve().parent.parent / "msg_configs" / "paper_full_states.yaml"
+    rec = tmp_path / "rec.csv"
+    assert run("simulate", str(rec), "--params-file", str(src)).returncode == 0
+    text = src.read_text()
+    for old, new, name in (("density: 19.5", "densty: 19.5", "plant.densty"),
+                           ("sample_rate: 1000.0", "sample_rte: 1000.0", "sample_rte")):
+        bad = tmp_path / f"{name}.yaml"
+        bad.write_text(text.replace(old, new, 1))
+        r = run("identify", str(rec), "--params-file", str(bad), "--method", "modal")
+        assert r.returncode == 2, (name, r.stdout, r.stderr)
+        assert f"parameter '{name}': unknown parameter" in r.stderr, r.stderr
+    # the identifier node's own parameters (unused by identify) are accepted
+    ok = tmp_path / "node.yaml"
+    ok.write_text(text + "\nidentifier:\n  ros__parameters:\n    window: 1.8\n    hop: 1.8\n")
+    r = run("identify", str(rec), "--params-file", str(ok), "--method", "modal")
+    assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
+
+
+def test_records_as_spreadsheets_and_matlab_write_them_are_read_or_named(tmp_path):
+    """A byte-order mark and '#' comment lines before the header are read; ';' or tab
+    separators and a missing header row are named; .npz columns saved as (K, 1) are read as
+    (K,), complex, non-numeric and scalar arrays are named; a restarted time column is left to
+    the identification, which says where (it had been told to use --sample-rate 2000.56)."""
+    from payload_id.cli import load_data
+
+    rec = tmp_path / "rec.csv"
+    assert run("simulate", str(rec)).returncode == 0
+    text = rec.read_text()
+    ref = run("identify", str(rec), "--method", "modal").stdout
+    assert "status   OK" in ref
+    variants = {"bom.csv": "\ufeff" + text, "comment.csv": "# exported 2026-12-15\n# rig 3\n" + text}
+    for name, body in variants.items():
+        (tmp_path / name).write_text(body, encoding="utf-8")
+        r = run("identify", str(tmp_path / name), "--method", "modal")
+        assert r.returncode == 0 and r.stdout == ref.replace(str(rec), str(tmp_path / name)), \
+            (name, r.stdout, r.stderr)
+    lines = text.splitlines()
+    bad = {"semi.csv": ("\n".join(x.replace(",", ";") for x in lines), "separated by ';'"),
+           "tab.csv": ("\n".join(x.replace(",", "\t") for x in lines), "separated by 'tab'"),
+           "nohead.csv": ("\n".join(lines[1:]), ":1: the first row holds numbers")}
+    for name, (body, msg) in bad.items():
+        (tmp_path / name).write_text(body + "\n")
+        r = run("identify", str(tmp_path / name))
+        assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, \
+            (name, r.stderr)
+    cols = load_data(rec)
+    np.savez(tmp_path / "col.npz", **{k: v[:, None] for k, v in cols.items()})
+    r = run("identify", str(tmp_path / "col.npz"), "--method", "modal")
+    assert r.returncode == 0 and r.stdout.splitlines()[1:] == ref.splitlines()[1:], r.stdout
+    for name, change, msg in (
+            ("cplx.npz", {"theta": cols["theta"] + 1e-3j}, "array 'theta' holds complex values"),
+            ("str.npz", {"units": np.array("mm")}, "array 'units' is not numeric"),
+            ("scalar.npz", {"tau": np.array(1.0)}, "array 'tau' has shape ()"),
+            ("wide.npz", {"theta": np.ones((3, len(cols["t"])))}, "array 'theta' has shape (3,")):
+        np.savez(tmp_path / name, **{**cols, **change})
+        r = run("identify", str(tmp_path / name))
+        assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, \
+            (name, r.stderr)
+    twice = tmp_path / "twice.csv"
+    twice.write_text(text + "\n".join(lines[1:]) + "\n")
+    r = run("identify", str(twice), "--method", "modal")
+    assert r.returncode == 1 and "--sample-rate" not in r.stderr + r.stdout, r.stderr
+    assert "samples are not uniformly spaced" in r.stdout and "after sample 1799" in r.stdout
+
+
+def test_simulate_refuses_a_record_larger_than_memory_before_allocating_it(tmp_path):
+    r = run("simulate", str(tmp_path / "r.csv"), "--duration", "1e9")
+    assert r.returncode == 2 and "GiB to simulate: more than the" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "r.csv").exists()

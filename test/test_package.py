@@ -57,9 +57,9 @@ def test_package_xml_and_setup_py_agree():
 
 
 def test_cli_optional_packages_are_in_the_extras_they_name():
-    # payload_id.cli.OPTIONAL_PACKAGES tells a user which extra to install: it must agree with
+    # payload_id.extras.OPTIONAL_PACKAGES tells a user which extra to install: it must agree with
     # setup.py's extras_require
-    from payload_id.cli import OPTIONAL_PACKAGES
+    from payload_id.extras import OPTIONAL_PACKAGES
 
     tree = ast.parse((ROOT / "setup.py").read_text())
     extras = next(kw.value for node in ast.walk(tree) if isinstance(node, ast.Call)

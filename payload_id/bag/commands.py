@@ -58,7 +58,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from payload_id.outputs import output_problem
     from payload_id.ros.args import RosArgsError, normalize_namespace, parse_ros_args
 
-    problem = output_problem(args.json)
+    problem = output_problem(args.json, (".json",))
     if problem:
         return _error(problem)
     try:

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from payload_id.arguments import nonnegative_float, nonnegative_int, positive_int
+from payload_id.extras import install_hint
 from payload_id.outputs import output_problem
 
 
@@ -44,7 +45,7 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
     if args.seeds < 2:
         print("error: --seeds must be >= 2 (an SD needs two runs)", file=sys.stderr)
         return 2
-    problem = output_problem(args.markdown) or output_problem(args.json)
+    problem = output_problem(args.markdown, (".md",)) or output_problem(args.json, (".json",))
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -87,8 +88,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         import importlib.util
 
         if importlib.util.find_spec("matplotlib") is None:  # before minutes of Monte Carlo
-            print("error: the figures need matplotlib: pip install 'payload_id[plot]' (or pip "
-                  "install matplotlib), or use --no-figures", file=sys.stderr)
+            print(f"error: the figures need matplotlib: {install_hint('plot')} (or pip install "
+                  "matplotlib), or use --no-figures", file=sys.stderr)
             return 2
     levels = tuple(args.noise) if args.noise else DEFAULT_NOISE_LEVELS
     progress = {"auto": None, "on": True, "off": False}[args.progress]

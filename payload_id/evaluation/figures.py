@@ -12,6 +12,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from payload_id.extras import install_hint
+
 DPI = 90
 COLORS = {"paper": "tab:gray", "modal": "tab:orange", "ml": "tab:red", "rls": "tab:blue",
           "apsa": "tab:green", "batch_ls": "tab:purple", "frequency": "tab:cyan"}
@@ -23,7 +25,7 @@ def _plt():
     try:
         import matplotlib
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("the figures need matplotlib: pip install 'payload_id[plot]' "
+        raise ImportError(f"the figures need matplotlib: {install_hint('plot')} "
                           "(or pip install matplotlib)") from exc
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt

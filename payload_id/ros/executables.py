@@ -71,6 +71,11 @@ def _parse_options(prog: str, app_args: Sequence[str],
     return parser.parse_args(list(app_args))
 
 
+class MissingRuntime(RuntimeError):
+    """No DDS runtime to run on (rclpy not sourced, cyclonedds not installed): an installation
+    problem, exit 2 like ``payload-id`` for a missing extra."""
+
+
 def _error(message: str) -> int:
     sys.stderr.write(f"error: {message}\n")
     sys.stderr.flush()
@@ -143,9 +148,13 @@ def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
     try:
         from payload_id.ros.dds.runtime import DdsRuntime
     except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise RuntimeError(
-            f"neither rclpy nor cyclonedds is importable ({exc}); source a ROS 2 installation "
-            f"or pip install 'payload_id[dds]'") from exc
+        from payload_id.extras import install_hint
+
+        raise MissingRuntime(
+            (f"--dds needs cyclonedds, which is not importable ({exc}): {install_hint('dds')}"
+             if opts.dds else
+             f"neither rclpy nor cyclonedds is importable ({exc}): source a ROS 2 "
+             f"installation, or {install_hint('dds')} for the built-in runtime")) from exc
     runtime = DdsRuntime(options.node_name, options.namespace, params=options.params,
                          remappings=options.remappings, loopback=opts.loopback or None,
                          log_level=options.log_level, enclave=options.enclave,
@@ -218,7 +227,7 @@ def _run(load_node_class: Callable[[], type], argv: Sequence[str] | None) -> int
             runtime, node = _make_runtime(node_cls, argv, opts)
         except ParameterError as exc:
             return _error(str(exc))
-        except (RosArgsError, ConfigError, ValueError) as exc:
+        except (RosArgsError, ConfigError, ValueError, MissingRuntime) as exc:
             return _error(str(exc))
         except SystemExit as exc:  # argparse: --help or bad option
             return int(exc.code or 0) if not isinstance(exc.code, str) else _error(exc.code)
