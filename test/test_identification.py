@@ -806,3 +806,35 @@ def test_a_window_shorter_than_the_slowest_period_says_so_when_it_fails(method):
     assert not any("shorter than one period" in x for x in longer.reasons), longer.reasons
     if longer.status != OK:
         assert longer.quality["window_periods"] == pytest.approx(0.3 / period, rel=1e-9)
+
+
+def test_config_and_window_name_wrong_types_and_misspelled_options():
+    """An outside review's API cases: each had been an AttributeError/TypeError from deep
+    inside, or (a negative max_relative_sd, a misspelled option) accepted silently."""
+    s = full_state_sensors(2)
+    bad = [({"plant": {}}, "plant must be a PlantParameters, got dict"),
+           ({"sensors": list(s.channels)}, "sensors must be a SensorSet"),
+           ({"max_relative_sd": "0.05"}, "max_relative_sd must be a number in (0, inf]"),
+           ({"max_relative_sd": -1.0}, "max_relative_sd must be a number in (0, inf]"),
+           ({"min_mpc": 2}, "min_mpc must be a number in [0, 1]"),
+           ({"options": {"mismatch_flor": 1.0}}, "did you mean 'mismatch_floor'?")]
+    for change, text in bad:
+        kw = {"plant": PAPER_PLANT, "sensors": s, **change}
+        with pytest.raises(ValueError) as info:
+            IdentifierConfig(**kw)
+        assert text in str(info.value), (change, str(info.value))
+    # every option the methods read is accepted
+    from payload_id.identification.pipeline import OPTIONS
+    IdentifierConfig(PAPER_PLANT, s, options={k: None for k in OPTIONS})
+    # lists and float32 are converted, as arrays would be; objects and scalars are named
+    w, _ = _window(s)
+    cfg = IdentifierConfig(PAPER_PLANT, s, method="modal")
+    ref = identify(w, cfg)
+    lists = Window(list(w.t), list(w.tau), [list(r) for r in w.y], list(w.channels))
+    assert lists.t.dtype == np.float64 and lists.channels == w.channels
+    assert identify(lists, cfg).mass == ref.mass
+    assert Window(w.t, w.tau.astype(np.float32), w.y, w.channels).tau.dtype == np.float64
+    with pytest.raises(IdentificationError, match="window y is not numeric"):
+        Window(w.t, w.tau, w.y.astype(object).astype(str).astype(object), w.channels)
+    with pytest.raises(IdentificationError, match=r"one column of samples .*tau \(\)"):
+        Window.from_channels(w.t, 0.0, dict(zip(s.names, w.y)), s)

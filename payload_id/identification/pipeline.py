@@ -55,6 +55,12 @@ class Window:
             if c.kind == "encoder":
                 v = v - theta_offset
             rows.append(v)
+        t, tau = np.asarray(t, dtype=float), np.asarray(tau, dtype=float)
+        flat = [f"{n} {a.shape}" for n, a in (("t", t), ("tau", tau), *zip(sensors.names, rows))
+                if a.ndim != 1]
+        if flat:
+            raise IdentificationError(f"t, tau and each channel must be one column of samples "
+                                      f"(shape (K,)): {', '.join(flat)}")
         lengths = {len(r) for r in rows} | {len(tau), len(t)}
         if len(lengths) != 1:
             raise IdentificationError(
@@ -62,6 +68,19 @@ class Window:
                 + ", ".join(f"{n}={len(r)}" for n, r in zip(sensors.names, rows)))
         return cls(np.asarray(t, dtype=float), np.asarray(tau, dtype=float), np.vstack(rows),
                    sensors.names)
+
+    def __post_init__(self) -> None:
+        # lists, ints and float32 become float64 arrays (what every method computes in);
+        # complex arrays are kept for check_window to name, anything else is named here
+        for name in ("t", "tau", "y"):
+            a = np.asarray(getattr(self, name))
+            if a.dtype.kind not in "biufc":
+                raise IdentificationError(f"window {name} is not numeric (dtype {a.dtype}): "
+                                          "samples must be real numbers")
+            if a.dtype.kind != "c" and a.dtype != np.float64:
+                a = a.astype(np.float64)
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "channels", tuple(self.channels))
 
     @property
     def n_samples(self) -> int:
@@ -72,6 +91,16 @@ class Window:
 #: tests on its residual (misfit, whiteness, outliers) have nothing to measure against; the
 #: ``mismatch_floor`` option overrides it
 MISMATCH_FLOOR = 1e-5
+
+
+#: the method options ``IdentifierConfig.options`` may set (each read where its method runs,
+#: defaults in docs/accuracy.md); any other name is refused, a typo must not leave a default
+OPTIONS = frozenset({
+    "mismatch_floor",                                               # every method, here
+    "modal_frequency_terms", "modal_mode", "max_misfit_z",          # modal (robust.py)
+    "max_frequency_gap_sd",                                         # modal and frequency
+    "initial_state", "max_shift_sd", "whiteness_alpha", "whiteness_lags",   # ml (refine.py)
+    "frequency_subspace_rows"})                                     # frequency (frequency.py)
 
 
 @dataclass(frozen=True)
@@ -104,8 +133,33 @@ class IdentifierConfig:
     options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.plant, PlantParameters):
+            raise ValueError(f"plant must be a PlantParameters, got {type(self.plant).__name__}")
+        if not isinstance(self.sensors, SensorSet):
+            raise ValueError(f"sensors must be a SensorSet (e.g. full_state_sensors(2), "
+                             f"SensorSet(channels)), got {type(self.sensors).__name__}")
         if self.method not in METHODS:
             raise ValueError(f"method {self.method!r} is not one of {METHODS}")
+        for name, low, high in (("rigid_frequency", 0.0, math.inf),
+                                ("max_relative_sd", 0.0, math.inf), ("min_mpc", 0.0, 1.0),
+                                ("max_frequency_mismatch", 0.0, math.inf)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                    or not (low < v <= high if name != "min_mpc" else low <= v <= high):
+                raise ValueError(f"{name} must be a number in "
+                                 f"{'[' if name == 'min_mpc' else '('}{low:g}, {high:g}], "
+                                 f"got {v!r}")
+        if not isinstance(self.options, Mapping):
+            raise ValueError(f"options must be a mapping, got {type(self.options).__name__}")
+        unknown = sorted(set(self.options) - OPTIONS)
+        if unknown:
+            import difflib
+
+            hints = [f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
+                     for k in unknown
+                     for close in [difflib.get_close_matches(str(k), sorted(OPTIONS), 1)]]
+            raise ValueError(f"unknown option(s) {', '.join(hints)}; the options are "
+                             f"{sorted(OPTIONS)} (docs/accuracy.md)")
         for name in ("observer_order", "era_alpha", "era_beta"):
             v = getattr(self, name)
             if v is None and name == "observer_order":
