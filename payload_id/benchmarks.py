@@ -1522,7 +1522,7 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
         t.append(_target(f"replay >= {TARGET_REPLAY_X:g}x real time",
                          f"{rep['x_real_time']:.1f}x real time, {rep['messages_per_s']:.0f} "
                          f"measurement messages/s (first run in the process "
-                         f"{rep['x_real_time_cold']:.1f}x; {rep['source'].split(':')[0]} bag, "
+                         f"{rep['x_real_time_cold']:.1f}x; bag: {rep['source'].split(':')[0]}, "
                          f"{rep['span_s']:.1f} s, method {rep['method']})",
                          rep["x_real_time"] >= TARGET_REPLAY_X, rep["x_real_time"]))
     else:

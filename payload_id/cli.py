@@ -385,7 +385,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from payload_id.model import PAPER_PLANT, ManipulatorModel, full_state_sensors, strain_gauge_sensors
     from payload_id.simulation import PaperBurst, add_noise, simulate
 
-    print("payload_id demo: the paper's flexible manipulator (Table 1), tau = 50 sin(3.5 t), "
+    print("payload_id demo-inprocess: the paper's flexible manipulator (Table 1), tau = 50 sin(3.5 t), "
           "1.8 s at 1 kHz\n")
     for label, sensors in (("modal pick-offs (all states)", full_state_sensors(2)),
                            ("encoder + gyro + 3 strain gauges", strain_gauge_sensors())):
@@ -413,7 +413,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="payload-id", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
 
-    d = sub.add_parser("demo-inprocess", help="the paper scenario identified in one process")
+    d = sub.add_parser("demo-inprocess", help="the paper scenario identified in one process",
+                       description="The paper's scenario (Table 1 plant, tau = 50 sin(3.5 t)) "
+                       "simulated and identified in this process, without DDS: noise-free, then "
+                       "at --noise, every method beside the truth.")
     d.add_argument("--noise", type=nonnegative_float, default=1e-4,
                    help="noise SD as a fraction of each channel's RMS for the noisy case (1e-4)")
     d.add_argument("--seed", type=nonnegative_int, default=0, help="noise seed (0)")
@@ -470,7 +473,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace OUT if it exists")
     s.set_defaults(func=cmd_simulate)
 
-    n = sub.add_parser("sensitivity", help="table of the chain's error against noise level")
+    n = sub.add_parser("sensitivity", help="table of the chain's error against noise level",
+                       description="Each method's payload error against the noise level on the "
+                       "paper's window (full states and encoder + gyro + 3 strain gauges), "
+                       "--seeds noisy runs per level; --method paper gives the paper chain's "
+                       "table of docs/sensitivity.md.")
     n.add_argument("--seeds", type=positive_int, default=10, help="noisy runs per level (10)")
     n.add_argument("--method", action="append", choices=METHODS,
                    help="method (repeatable; default all)")

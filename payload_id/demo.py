@@ -320,9 +320,10 @@ def run_demo(args: argparse.Namespace, out: Any = None) -> DemoResult:
                     f"{change[2]:g} kg m^2 (capture event)")
 
         header_printed = {"done": False}
+        tag_width = max(len("method"), len(method), len(compare or ""))
 
         def on_diagnostics(method_name: str, statuses: Any) -> None:
-            tag = f"{method_name:>6s}  " if compare else ""
+            tag = f"{method_name:>{tag_width}s}  " if compare else ""
             for d in statuses:
                 values = dict(d.values)
                 if values.get("final") == "true":
@@ -343,7 +344,7 @@ def run_demo(args: argparse.Namespace, out: Any = None) -> DemoResult:
                  else result.compared).append(w)
                 if not header_printed["done"]:
                     header_printed["done"] = True
-                    say(f"  {'method  ' if compare else ''}window end   mass [kg] ± SD       "
+                    say(f"  {'method'.rjust(tag_width) + '  ' if compare else ''}window end   mass [kg] ± SD       "
                         "truth    error     inertia [kg m^2] ± SD  truth    error     status")
                 em, ej = w.errors()
                 tm, tj = w.truth if w.truth else (math.nan, math.nan)

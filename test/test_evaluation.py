@@ -333,8 +333,9 @@ def test_noisy_windows_share_one_clean_window_and_scale_with_the_level():
 def test_monte_carlo_config_validation_and_progress():
     with pytest.raises(ValueError, match="tuning seeds"):
         MonteCarloConfig(runs=10, seed=10**6 - 5)
-    with pytest.raises(ValueError, match="workers"):
-        MonteCarloConfig(workers=3)
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        MonteCarloConfig(workers=0)
+    assert MonteCarloConfig(workers=8).workers == 8   # a workstation's cores
     with pytest.raises(ValueError, match="sensor sets"):
         MonteCarloConfig(sensor_sets=("nope",))
     buf = io.StringIO()            # not a TTY: silent unless forced

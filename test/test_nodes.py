@@ -462,3 +462,23 @@ def test_diagnostics_are_named_after_the_node_as_diagnostic_updater_names_them(p
                      "/arm1/identifier": "/arm1/identifier: payload estimate",
                      "/arm2/id2": "/arm2/id2: payload estimate"}
     assert diagnostic_status_name("/identifier") == names[None]
+
+
+def test_a_window_longer_than_the_stream_before_the_first_burst_end_says_so(plain_run):
+    """A 2 s window on a stream whose first burst ends 1.8 s after its first sample: the
+    window is dropped because the stream began too late, not for a gap or NaN (it had said
+    "gap, duplicate, out-of-order or NaN inside it"); a real gap keeps its own reason."""
+    node = IdentifierNode({"background": False, "window": 2.0, "hop": 2.0})
+    pubs = feed(node, in_order(plain_run[:4000]))
+    dropped = [d.message for d in (p.sample for p in pubs if p.topic == TOPIC_DIAGNOSTICS)
+               if dict(d.values).get("status") == "DROPPED"]
+    assert len(dropped) == 1 and node.counters.gaps == 0, dropped
+    assert "reaches back before the first sample received" in dropped[0], dropped
+    assert "gap, duplicate" not in dropped[0]
+    # a gap inside the first 2 s: the run was broken, and that is the reason
+    node = IdentifierNode({"background": False, "window": 2.0, "hop": 2.0})
+    pubs = feed(node, in_order(plain_run[:500] + plain_run[510:4000]))
+    dropped = [d.message for d in (p.sample for p in pubs if p.topic == TOPIC_DIAGNOSTICS)
+               if dict(d.values).get("status") == "DROPPED"]
+    assert node.counters.gaps == 1 and len(dropped) == 1, dropped
+    assert "split during a burst" in dropped[0] and "reaches back" not in dropped[0], dropped

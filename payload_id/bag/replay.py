@@ -838,7 +838,8 @@ def _pm() -> str:
 
 
 def format_table(result: ReplayResult, *, reasons: bool = True, width: int = 110) -> str:
-    """Window end, mass ± SD, inertia ± SD, status (and the live comparison) as text."""
+    """Window end, mass ± SD, inertia ± SD, status (and the live comparison) as text; the
+    reasons of a window that is not OK below it, wrapped at ``width``."""
     pm = _pm()
     live = {w.stamp_ns: w for w in result.live}
 
@@ -864,9 +865,11 @@ def format_table(result: ReplayResult, *, reasons: bool = True, width: int = 110
                 row += "  equal" if d == 0 else f"  rel. diff {d:.2g}"
         lines.append(row)
         if reasons and w.reasons and w.status != "OK":
-            for r in w.reasons:
-                text = f"{'':16}- {r}"
-                lines.append(text if len(text) <= width else text[:width - 3] + "...")
+            import textwrap
+
+            for r in w.reasons:  # whole, wrapped: the reason is the diagnosis
+                lines += textwrap.wrap(r, width, initial_indent=f"{'':16}- ",
+                                       subsequent_indent=f"{'':18}", break_on_hyphens=False)
     if not result.windows:
         lines.append(f"{'':>14}  (no window identified)")
     return "\n".join(lines)

@@ -168,9 +168,10 @@ def register(subparsers) -> None:
     r.add_argument("--sensor-set", action="append", help="full and/or strain (default both)")
     r.add_argument("--method", action="append",
                    help="methods (comma list; default " + ",".join(ALL_METHODS) + ")")
-    r.add_argument("--workers", type=int, default=2, choices=(1, 2),
-                   help="worker processes for the Monte Carlo runs (default 2: both cores of the "
-                        "machine; the results do not depend on it)")
+    r.add_argument("--workers", type=positive_int, default=2,
+                   help="worker processes for the Monte Carlo runs (default 2, the cores of the "
+                        "machine the committed report ran on; up to the cores you have; the "
+                        "results do not depend on it)")
     r.add_argument("--progress", choices=("auto", "on", "off"), default="auto",
                    help="progress bar on stderr (auto: only on a terminal)")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures (no matplotlib)")

@@ -19,7 +19,7 @@
 * Reproducible bit for bit: every run is a pure function of (case, seed); BLAS is limited to one
   thread while the runs execute (threadpoolctl, when installed) so the numbers do not depend on
   the thread count, and the results are collected in run order whatever the number of worker
-  processes (``workers`` <= 2, multiprocessing). Wall and CPU times are recorded but kept out of
+  processes (``workers``, multiprocessing). Wall and CPU times are recorded but kept out of
   :meth:`MonteCarloResult.to_dict` with ``timings=False``, the part that is reproducible.
 * Progress: a one-line bar on stderr, shown when stderr is a terminal or when forced
   (``progress=True``); ``progress=False`` silences it.
@@ -65,7 +65,7 @@ METHOD_LABELS = {"paper": "paper chain (proposed)", "modal": "modal stage", "ml"
 class MonteCarloConfig:
     """runs: N per case; seed: run i uses default_rng(seed + i); noise_levels: fractions of each
     channel's RMS; sensor_sets: keys of :data:`SENSOR_SETS`; methods: subset of
-    :data:`ALL_METHODS`; workers: 1 (in process) or 2 processes; baseline_settings:
+    :data:`ALL_METHODS`; workers: 1 (in process) or more processes; baseline_settings:
     {sensor_set: {method: settings dict}} overriding the tuned ones."""
 
     runs: int = 100
@@ -96,8 +96,8 @@ class MonteCarloConfig:
         badm = [m for m in self.methods if m not in ALL_METHODS]
         if badm or not self.methods:
             raise ValueError(f"methods {badm or '()'} unknown: choose from {list(ALL_METHODS)}")
-        if self.workers not in (1, 2):
-            raise ValueError(f"workers must be 1 or 2 (the machine is shared), got {self.workers!r}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
 
     @property
     def seeds(self) -> list[int]:

@@ -428,9 +428,16 @@ class IdentifierNode:
         if not self.buffer.holds(first, last):
             kept_from = max(self.buffer.run_start, self.buffer.count - self.buffer.capacity)
             have = max(0, last - kept_from + 1)
-            self._drop_window(self._last_stamp or 0,
-                              f"the clean run holds {have} of the {self.window_samples} samples "
-                              "of the window (gap, duplicate, out-of-order or NaN inside it)")
+            if first < 0 and self.buffer.run_start == 0:
+                # nothing broke the run: the stream (a bag, a node started mid-burst) began
+                # less than one window before this burst ended
+                why = (f"the window of {self.window_samples} samples reaches back before the "
+                       f"first sample received, {have} samples earlier: the stream began less "
+                       "than one window before this burst ended")
+            else:
+                why = (f"the clean run holds {have} of the {self.window_samples} samples of the "
+                       "window (gap, duplicate, out-of-order or NaN inside it)")
+            self._drop_window(self._last_stamp or 0, why)
             return
         stamps, tau, y = self.buffer.window(first, last)
         # seconds from the window's first stamp, in integers first: epoch stamps (1.7e9 s) in
