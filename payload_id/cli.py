@@ -114,12 +114,19 @@ def _read_data(path: Path) -> dict[str, np.ndarray]:
     return data
 
 
-def check_sample_rate(path: str | Path, t: np.ndarray, rate: float, source: str) -> None:
+#: relative difference between a record's stamp rate and the declared sample rate above which
+#: ``identify`` warns (within STAMP_STEP_TOLERANCE it still identifies): crystal clocks drift by
+#: 1e-4 at most, while a clock error of x biases every frequency by x and the payload by ~2x
+CLOCK_WARN_FRACTION = 1e-3
+
+
+def check_sample_rate(path: str | Path, t: np.ndarray, rate: float, source: str) -> float | None:
     """Raise :class:`DataFileError` when the time column ``t`` [s] does not step by 1 /
     ``rate`` (its mean interval, the span over the steps, within the identifier node's
     tolerance :data:`~payload_id.identification.pipeline.STAMP_STEP_TOLERANCE`): a time
     column in other units (ms), or a record made at another rate than the parameters say.
-    Uneven steps are left to the identification's own check, which says where they are."""
+    Uneven steps are left to the identification's own check, which says where they are.
+    Returns the record's stamp rate [Hz] when it is uniform (None otherwise)."""
     from payload_id.identification.pipeline import STAMP_STEP_TOLERANCE, sample_interval
 
     t = np.asarray(t, dtype=float)
@@ -133,12 +140,27 @@ def check_sample_rate(path: str | Path, t: np.ndarray, rate: float, source: str)
     if float(np.max(np.abs(steps - step))) > STAMP_STEP_TOLERANCE * step:
         # uneven (a restart, dropped rows, two records joined): the mean step is no sample
         # rate; the identification names the worst step and where it is
-        return
+        return None
     if abs(step * rate - 1.0) > STAMP_STEP_TOLERANCE:
         raise DataFileError(
             f"{path}: the time column t steps by {step:.6g} s ({1.0 / step:.6g} Hz), but "
             f"{source} is {rate:g} Hz, a step of {1.0 / rate:.6g} s; t must be in seconds (if "
             f"the record is right, give --sample-rate {1.0 / step:.6g})")
+    return 1.0 / step
+
+
+def clock_warning(stamp_rate: float | None, rate: float, source: str) -> str | None:
+    """The WARN reason when the record's stamps step at ``stamp_rate`` [Hz] and ``source``
+    declares ``rate`` [Hz], more than :data:`CLOCK_WARN_FRACTION` apart (None otherwise): the
+    identification uses the stamps, so a clock that is off biases the payload unseen by the
+    methods that fit frequencies alone (modal, paper)."""
+    if stamp_rate is None or abs(stamp_rate / rate - 1.0) <= CLOCK_WARN_FRACTION:
+        return None
+    pct = 100.0 * abs(stamp_rate / rate - 1.0)
+    return (f"the record's time column steps at {stamp_rate:.6g} Hz, but {source} is {rate:g} Hz "
+            f"({pct:.2g} % apart): if the stamps' clock is off by that much, every identified "
+            f"frequency is too and the payload is about {2 * pct:.2g} % off; if the stamps are "
+            f"right, give --sample-rate {stamp_rate:.6g}")
 
 
 def save_data(path: str | Path, t: np.ndarray, tau: np.ndarray, channels: dict[str, np.ndarray]) -> None:
@@ -192,11 +214,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except (ConfigError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    source = "--sample-rate" if args.sample_rate else f"sample_rate of {args.params_file}"
     try:
         data = load_data(args.data)
-        check_sample_rate(args.data, data["t"], rate,
-                          "--sample-rate" if args.sample_rate else
-                          f"sample_rate of {args.params_file}")
+        stamp_rate = check_sample_rate(args.data, data["t"], rate, source)
     except DataFileError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -207,6 +228,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except IdentificationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    clock = clock_warning(stamp_rate, rate, source)
+    if clock and est.status != "ERROR":
+        from payload_id.identification.estimate import WARN
+
+        est.flag(WARN, clock)
     json_error = None
     if args.json:  # first: a reader of stdout that goes away must not lose it
         try:
@@ -214,9 +240,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         except OSError as exc:
             json_error = exc
     print(_format_estimate(est))
-    if json_error is not None:
+    if json_error is not None:  # an option that could not be used (1 is an ERROR estimate)
         print(f"error: cannot write {args.json}: {json_error}", file=sys.stderr)
-        return 1
+        return 2
     if args.json:
         print(f"wrote {args.json}")
     return 0 if est.status != "ERROR" else 1

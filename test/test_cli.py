@@ -367,3 +367,24 @@ def test_simulate_refuses_a_record_larger_than_memory_before_allocating_it(tmp_p
     r = run("simulate", str(tmp_path / "r.csv"), "--duration", "1e9")
     assert r.returncode == 2 and "GiB to simulate: more than the" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "r.csv").exists()
+
+
+def test_identify_warns_when_the_stamps_and_the_declared_rate_disagree_within_tolerance(tmp_path):
+    """A time column 0.5 % off the params file's 1000 Hz (inside the 5 % the windows tolerate):
+    modal had been OK and 1 % off; now WARN naming both rates, and OK again when the stamps'
+    rate is declared (the user says the stamps are right)."""
+    from payload_id.cli import load_data, save_data
+
+    rec = tmp_path / "rec.csv"
+    assert run("simulate", str(rec), "--noise", "0.001").returncode == 0
+    d = load_data(rec)
+    off = tmp_path / "off.csv"
+    save_data(off, d["t"] * 1.005, d["tau"], {k: v for k, v in d.items() if k not in ("t", "tau")})
+    r = run("identify", str(off), "--method", "modal")
+    assert r.returncode == 0 and "status   WARN" in r.stdout, r.stdout + r.stderr
+    assert "steps at 995.025 Hz, but sample_rate of" in r.stdout and "1000 Hz (0.5 % apart)" \
+        in r.stdout and "give --sample-rate 995.025" in r.stdout, r.stdout
+    r = run("identify", str(off), "--method", "modal", "--sample-rate", "995.025")
+    assert r.returncode == 0 and "status   OK" in r.stdout and "apart" not in r.stdout, r.stdout
+    r = run("identify", str(rec), "--method", "modal")   # the record as simulated: no warning
+    assert "status   OK" in r.stdout and "apart" not in r.stdout, r.stdout
