@@ -196,6 +196,26 @@ def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
     return "\n".join(lines)
 
 
+def _sensors_source(params_file: str | None, message: str) -> str:
+    """Where the sensor configuration of a channel mismatch came from, for its error: a params
+    file without ``sensors.names`` leaves the default full-state sensors in place."""
+    if "channel" not in message:
+        return ""
+    if params_file:
+        from payload_id.config import ConfigError, find_msg_config, load_params_file
+
+        try:
+            named = "sensors.names" in load_params_file(find_msg_config(params_file), "identifier")
+        except ConfigError:
+            named = True
+        if named:
+            return f" (the sensors of {params_file})"
+        return (f" ({params_file} sets no sensors.names: the default full-state sensors are "
+                "used; give the params file that describes the record's sensors)")
+    return (" (no --params-file: the default full-state sensors; give the params file that "
+            "describes the record's sensors)")
+
+
 # --- commands ----------------------------------------------------------------------------------
 def cmd_identify(args: argparse.Namespace) -> int:
     from payload_id.config import ConfigError, identifier_config_from_params, load_identifier_params
@@ -226,7 +246,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
                                       theta_offset=cfg.plant.working_point if args.absolute_theta else 0.0)
         est = identify(window, cfg)
     except IdentificationError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {exc}{_sensors_source(args.params_file, str(exc))}", file=sys.stderr)
         return 2
     clock = clock_warning(stamp_rate, rate, source)
     if clock and est.status != "ERROR":

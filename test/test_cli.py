@@ -388,3 +388,17 @@ def test_identify_warns_when_the_stamps_and_the_declared_rate_disagree_within_to
     assert r.returncode == 0 and "status   OK" in r.stdout and "apart" not in r.stdout, r.stdout
     r = run("identify", str(rec), "--method", "modal")   # the record as simulated: no warning
     assert "status   OK" in r.stdout and "apart" not in r.stdout, r.stdout
+
+
+def test_a_channel_mismatch_says_where_the_sensor_configuration_came_from(tmp_path):
+    src = Path(__file__).resolve().parent.parent / "msg_configs"
+    rec = tmp_path / "sg.csv"
+    assert run("simulate", str(rec), "--params-file",
+               str(src / "paper_strain_gauges.yaml")).returncode == 0
+    nosensors = tmp_path / "plant_only.yaml"
+    nosensors.write_text("/**:\n  ros__parameters:\n    plant:\n      length: 1.0\n")
+    r = run("identify", str(rec), "--params-file", str(nosensors))
+    assert r.returncode == 2 and "data has no channel(s)" in r.stderr, r.stderr
+    assert f"{nosensors} sets no sensors.names: the default full-state sensors" in r.stderr
+    r = run("identify", str(rec), "--params-file", str(src / "paper_full_states.yaml"))
+    assert r.returncode == 2 and "(the sensors of " in r.stderr, r.stderr

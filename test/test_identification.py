@@ -838,3 +838,19 @@ def test_config_and_window_name_wrong_types_and_misspelled_options():
         Window(w.t, w.tau, w.y.astype(object).astype(str).astype(object), w.channels)
     with pytest.raises(IdentificationError, match=r"one column of samples .*tau \(\)"):
         Window.from_channels(w.t, 0.0, dict(zip(s.names, w.y)), s)
+
+
+@pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
+def test_stamps_in_milliseconds_are_named_not_misread_as_a_mode_not_seen(method):
+    # identify() with t in ms: dt = 1 "s" puts Nyquist (pi rad/s) far below the first flexible
+    # mode (29.4 rad/s); the methods had reported "flexible mode 1 is not seen above the noise"
+    s = full_state_sensors(2)
+    w, _ = _window(s)
+    est = identify(Window(w.t * 1000.0, w.tau, w.y, w.channels),
+                   IdentifierConfig(PAPER_PLANT, s, method=method))
+    assert est.status == ERROR and len(est.reasons) == 1, est.reasons
+    assert "sample interval 1 s" in est.reasons[0] and "stamps in seconds" in est.reasons[0]
+    # at 10 ms Nyquist (314 rad/s) still sees the first mode: identified, not refused
+    w10 = Window(w.t[::10] * 1.0, w.tau[::10], w.y[:, ::10], w.channels)
+    assert not any("stamps in seconds" in r for r in identify(
+        w10, IdentifierConfig(PAPER_PLANT, s, method=method)).reasons)

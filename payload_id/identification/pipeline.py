@@ -263,6 +263,12 @@ def record_span(window: Window, est: Estimate) -> None:
         est.t_start, est.t_end = float(window.t[0]), float(window.t[-1])
 
 
+#: check_window refuses a sample interval whose Nyquist frequency is below the slowest flexible
+#: mode of the configured plant divided by this (a payload up to 16x heavier, whose frequency
+#: is about 4x lower, is still allowed): stamps in ms or sample counts read as seconds
+NYQUIST_PAYLOAD_MARGIN = 4.0
+
+
 def check_window(window: Window, config: IdentifierConfig, est: Estimate,
                  observer: bool = True) -> float | None:
     """Validate a window; flags ``est`` and returns None when it cannot be identified, else dt.
@@ -316,6 +322,13 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
     if not dt > 0:
         est.flag(ERROR, f"the stamps do not increase: t runs from {window.t[0]:.9g} to "
                  f"{window.t[-1]:.9g} s (reversed or constant time column?)")
+        return None
+    flexible = [w for w in config.model.natural_frequencies if w > config.rigid_frequency]
+    if flexible and math.pi / dt < min(flexible) / NYQUIST_PAYLOAD_MARGIN:
+        est.flag(ERROR, f"sample interval {dt:.6g} s: its Nyquist frequency {math.pi / dt:.4g} "
+                 f"rad/s is far below the slowest flexible mode ({min(flexible):.4g} rad/s with "
+                 "the configured plant's payload), so no flexible mode can be identified: are "
+                 "the stamps in seconds (not ms or sample counts)?")
         return None
     jitter = float(np.max(np.abs(dts - dt))) / dt
     est.quality["stamp_jitter"] = jitter
