@@ -312,7 +312,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from payload_id.config import (ConfigError, find_msg_config, load_params_file,
                                    plant_from_params, sensors_from_params)
     from payload_id.model import ManipulatorModel
-    from payload_id.nodes.params import ParameterError, resolve
+    from payload_id.nodes.params import ParameterError, check_ros_types, resolve
     from payload_id.nodes.simulator import SimulatorNode, excitation_from_params
     from payload_id.simulation import add_noise, simulate
 
@@ -324,6 +324,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return 2
     try:
         raw = load_params_file(find_msg_config(args.params_file), "simulator")
+        check_ros_types(SimulatorNode.PARAMETERS, raw)  # as the ROS 2 node would read the file
         overrides = {"payload.mass": args.mass, "payload.inertia": args.inertia,
                      "noise_level": args.noise, "seed": args.seed,
                      "sample_rate": None if args.dt is None else 1.0 / args.dt}

@@ -338,7 +338,8 @@ from payload_id.identification.pipeline import METHODS, IdentifierConfig  # noqa
 from payload_id.model.parameters import (PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX,  # noqa: E402
                                          ParameterRangeError, PlantParameters)
 from payload_id.model.sensors import KINDS, SensorConfigError, SensorSet  # noqa: E402
-from payload_id.nodes.params import ParameterError, ParameterSpec, resolve  # noqa: E402
+from payload_id.nodes.params import (ParameterError, ParameterSpec,  # noqa: E402
+                                     check_ros_types, resolve)
 
 _P = PlantParameters()
 
@@ -457,6 +458,7 @@ def load_identifier_params(path: str | Path | None, node_name: str = "identifier
     from payload_id.nodes.identifier import IdentifierNode
 
     raw = load_params_file(find_msg_config(str(path)), node_name) if path else {}
+    check_ros_types(IdentifierNode.PARAMETERS, raw)  # a file that also starts the ROS 2 node
     raw.update(overrides or {})
     resolve(IdentifierNode.PARAMETERS, raw)  # the node's names: raises on an unknown one
     specs = PLANT_PARAMETERS + SENSOR_PARAMETERS + IDENTIFICATION_PARAMETERS + TIME_PARAMETERS

@@ -402,3 +402,26 @@ def test_a_channel_mismatch_says_where_the_sensor_configuration_came_from(tmp_pa
     assert f"{nosensors} sets no sensors.names: the default full-state sensors" in r.stderr
     r = run("identify", str(rec), "--params-file", str(src / "paper_full_states.yaml"))
     assert r.returncode == 2 and "(the sensors of " in r.stderr, r.stderr
+
+
+def test_an_integer_for_a_double_parameter_is_refused_everywhere_as_rclpy_refuses_it(tmp_path):
+    """`length: 1` / `-p window:=2` stop a node under ROS 2 (a statically typed DOUBLE gets an
+    INTEGER); the built-in runtime, identify, simulate and replay had accepted them, so a file
+    that worked here failed under ROS 2."""
+    src = Path(__file__).resolve().parent.parent / "msg_configs" / "paper_full_states.yaml"
+    ints = tmp_path / "ints.yaml"
+    ints.write_text(src.read_text().replace("length: 1.0", "length: 1", 1))
+    rec = tmp_path / "rec.csv"
+    assert run("simulate", str(rec)).returncode == 0
+    text = "is an integer, the parameter a double"
+    for args in (["identify", str(rec), "--params-file", str(ints)],
+                 ["simulate", str(tmp_path / "r2.csv"), "--params-file", str(ints)],
+                 ["replay", str(tmp_path), "--params-file", str(ints)],
+                 ["replay", str(tmp_path), "--ros-args", "-p", "window:=2"]):
+        r = run(*args)
+        assert r.returncode == 2 and text in r.stderr and "Traceback" not in r.stderr, \
+            (args, r.stderr)
+    r = subprocess.run([sys.executable, "-m", "payload_id.ros.executables", "identifier",
+                        "--dds", "--loopback", "--ros-args", "-p", "window:=2"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2 and "parameter 'window'" in r.stderr and text in r.stderr, r.stderr

@@ -74,6 +74,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
             overrides = parse_ros_args(["--ros-args", *files, *args.ros_args]).parameters(
                 "identifier", ns)
             params_file = None
+        elif params_file:
+            from payload_id.config import find_msg_config, load_params_file
+
+            overrides = load_params_file(find_msg_config(params_file), "identifier", ns)
+            params_file = None
+        from payload_id.nodes.identifier import IdentifierNode
+        from payload_id.nodes.params import check_ros_types
+
+        check_ros_types(IdentifierNode.PARAMETERS, overrides)  # as the ROS 2 node reads them
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", BagWarning)
             result = replay(args.bag, overrides, params_file=params_file,

@@ -126,6 +126,26 @@ def resolve(specs: Sequence[ParameterSpec], values: Mapping[str, Any],
     return out
 
 
+def check_ros_types(specs: Sequence[ParameterSpec], values: Mapping[str, Any]) -> None:
+    """Raise :class:`ParameterError` for an integer given to a floating-point parameter (or in
+    a floating-point array), as rclpy does: ROS 2 parameters are statically typed, ``1`` in a
+    params file or after ``-p`` is an INTEGER and rclpy refuses it for a DOUBLE. The built-in
+    runtime, ``payload-id identify``, ``simulate`` and ``replay`` call this on the values of
+    params files and command lines, so a file they accept also starts the node under ROS 2;
+    :func:`resolve` alone (Python callers) accepts ints for floats."""
+    known = {s.name: s for s in specs}
+    for name, value in values.items():
+        spec = known.get(name)
+        if spec is None:
+            continue
+        typ = spec.element_type if isinstance(spec.default, list) else type(spec.default)
+        items = value if isinstance(value, (list, tuple)) else [value]
+        if typ is float and any(isinstance(v, int) and not isinstance(v, bool) for v in items):
+            raise ParameterError(name, f"{value!r} is an integer, the parameter a double: ROS 2 "
+                                       "parameters are statically typed, write floats with a "
+                                       "decimal point (1.0, not 1; [1.0, 2.5], not [1, 2.5])")
+
+
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested params-file mapping -> flat dotted names (ROS 2 convention)."""
     out: dict[str, Any] = {}

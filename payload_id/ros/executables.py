@@ -140,9 +140,11 @@ def _make_runtime(node_cls: type, argv: list[str], opts: argparse.Namespace
             runtime.close()
             raise
     from payload_id.config import fully_qualified_name
+    from payload_id.nodes.params import check_ros_types
     from payload_id.ros.args import node_options
 
     options = node_options(argv, node_cls.NAME)
+    check_ros_types(node_cls.PARAMETERS, options.params)  # as rclpy's typed declarations do
     node = _node(node_cls, options.params,  # validate before the participant exists
                  fully_qualified_name(options.node_name, options.namespace))
     try:
