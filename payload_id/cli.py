@@ -562,10 +562,27 @@ def _register_modules(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    from payload_id.nodes.params import ParamsFileWarning
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    shown, said = warnings.showwarning, set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ParamsFileWarning):  # a user's file, not our code: no source
+            if str(message) not in said:             # line; a file read twice warns once
+                said.add(str(message))
+                print(f"warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", ParamsFileWarning)
+            warnings.showwarning = show
+            return int(args.func(args) or 0)
     except BrokenPipeError:
         # the reader of stdout went away (payload-id identify ... | head): stop quietly, and
         # keep Python from failing again on flushing the closed stdout at exit; the status a

@@ -311,9 +311,22 @@ class ParameterStore:
 
 def load_params_file(path: str | Path, node_name: str, namespace: str = "") -> dict[str, Any]:
     """Flat dotted parameters of the node ``namespace/node_name`` from one ROS 2 params file
-    (:class:`ParameterStore`). Raises :class:`ConfigError` on unreadable or malformed files."""
+    (:class:`ParameterStore`). Raises :class:`ConfigError` on unreadable or malformed files;
+    warns (:class:`ParamsFileWarning`) when a section's node name is a near miss of
+    ``node_name`` (``/**/identifer``) and so applies to no node here."""
+    import difflib
+    import warnings
+
     store = ParameterStore()
     store.read_file(path)
+    fqn = fully_qualified_name(node_name, namespace)
+    for entry in store.entries:
+        last = entry.rstrip("/").rsplit("/", 1)[-1]
+        if last not in ("*", "**", node_name) and not node_name_matches(entry, fqn) \
+                and difflib.SequenceMatcher(None, last, node_name).ratio() >= 0.8:
+            warnings.warn(f"params file {path}: section {entry!r} applies to no node named "
+                          f"{node_name!r} (did you mean {node_name!r}?); it is ignored, as rcl "
+                          "ignores it", ParamsFileWarning, stacklevel=2)
     return store.for_node(node_name, namespace)
 
 
@@ -339,7 +352,7 @@ from payload_id.model.parameters import (PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX, 
                                          ParameterRangeError, PlantParameters)
 from payload_id.model.sensors import KINDS, SensorConfigError, SensorSet  # noqa: E402
 from payload_id.nodes.params import (ParameterError, ParameterSpec,  # noqa: E402
-                                     check_ros_types, resolve)
+                                     ParamsFileWarning, check_ros_types, resolve)
 
 _P = PlantParameters()
 

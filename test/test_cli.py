@@ -425,3 +425,19 @@ def test_an_integer_for_a_double_parameter_is_refused_everywhere_as_rclpy_refuse
                         "--dds", "--loopback", "--ros-args", "-p", "window:=2"],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 2 and "parameter 'window'" in r.stderr and text in r.stderr, r.stderr
+
+
+def test_a_misspelled_node_section_is_named_once(tmp_path):
+    # rcl ignores a `/**/identifer:` section without a word; identify says so (once, although
+    # it reads the file twice), and keeps going as the node would
+    src = Path(__file__).resolve().parent.parent / "msg_configs" / "paper_full_states.yaml"
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(src.read_text() + "\n/**/identifer:\n  ros__parameters:\n"
+                    "    identification:\n      method: ml\n")
+    rec = tmp_path / "rec.csv"
+    assert run("simulate", str(rec)).returncode == 0
+    r = run("identify", str(rec), "--params-file", str(typo))
+    warn = [x for x in r.stderr.splitlines() if x.startswith("warning: ")]
+    assert len(warn) == 1 and "section '/**/identifer' applies to no node named 'identifier'" \
+        in warn[0], r.stderr
+    assert "method paper" in r.stdout, r.stdout   # the section was ignored, as by rcl

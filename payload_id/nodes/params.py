@@ -21,6 +21,11 @@ class ParameterError(ValueError):
         self.name = name
 
 
+class ParamsFileWarning(UserWarning):
+    """A params file section that looks meant for a node but matches none (a misspelled node
+    name: rcl ignores such a section without a word)."""
+
+
 @dataclass(frozen=True)
 class ParameterSpec:
     """Declaration of one ROS 2 parameter.
