@@ -64,6 +64,9 @@ def _npz_column(path: Path, key: str, arr: np.ndarray) -> np.ndarray:
 
 def _read_data(path: Path) -> dict[str, np.ndarray]:
     if path.suffix == ".npz":
+        if not zipfile.is_zipfile(path):  # numpy would say "contains pickled (object) data"
+            raise DataFileError(f"{path}: not a .npz archive (numpy.savez writes a zip file); "
+                                "a text record must be named .csv")
         with np.load(path, allow_pickle=False) as z:
             data = {k: _npz_column(path, k, z[k]) for k in z.files}
     elif path.suffix == ".csv":

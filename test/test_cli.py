@@ -77,7 +77,7 @@ def test_bad_inputs_and_outputs_are_errors_before_any_work(tmp_path):
             (["identify", str(tmp_path / "bad.yaml")], "expected a .npz or .csv"),
             (["identify", str(tmp_path / "dir.csv")], "cannot be read"),      # a directory
             (["identify", str(tmp_path / "bin.csv")], "cannot be read"),      # binary bytes
-            (["identify", str(tmp_path / "bad.npz")], "cannot be read")):     # not a zip
+            (["identify", str(tmp_path / "bad.npz")], "not a .npz archive")):  # not a zip
         r = run(*args)
         assert r.returncode == 2 and "error: " in r.stderr and text in r.stderr, (args, r.stderr)
         assert "Traceback" not in r.stderr
