@@ -535,13 +535,13 @@ class _Alternatives:
             self.mdof = importlib.import_module("mdof")
         except ImportError as exc:
             self.mdof = None
-            self.missing["mdof"] = f"not installed ({exc}); pip install mdof"
+            self.missing["mdof"] = f"not installed ({exc}); {install_hint('bench')}"
         try:
             self.nfoursid = importlib.import_module("nfoursid.nfoursid")
             self.pd = importlib.import_module("pandas")
         except ImportError as exc:
             self.nfoursid = None
-            self.missing["nfoursid"] = f"not installed ({exc}); pip install nfoursid"
+            self.missing["nfoursid"] = f"not installed ({exc}); {install_hint('bench')}"
 
     @staticmethod
     def _scaled(window):

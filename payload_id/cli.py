@@ -64,6 +64,7 @@ def _npz_column(path: Path, key: str, arr: np.ndarray) -> np.ndarray:
 
 def _read_data(path: Path) -> dict[str, np.ndarray]:
     if path.suffix == ".npz":
+        path.open("rb").close()  # unreadable: an OSError, "cannot be read" (is_zipfile: False)
         if not zipfile.is_zipfile(path):  # numpy would say "contains pickled (object) data"
             raise DataFileError(f"{path}: not a .npz archive (numpy.savez writes a zip file); "
                                 "a text record must be named .csv")
@@ -75,8 +76,8 @@ def _read_data(path: Path) -> dict[str, np.ndarray]:
             reader = csv.reader(fh)
             header_line = 0
             for header_line, header in enumerate(reader, start=1):
-                if not (header and header[0].lstrip().startswith("#")):
-                    break   # comment lines before the header are skipped
+                if any(h.strip() for h in header) and not header[0].lstrip().startswith("#"):
+                    break   # blank and '#' comment lines before the header are skipped
             else:
                 raise DataFileError(f"{path} is empty")
             header = [h.strip() for h in header]
@@ -202,7 +203,7 @@ def _format_estimate(est, truth: tuple[float, float] | None = None) -> str:
 def _sensors_source(params_file: str | None, message: str) -> str:
     """Where the sensor configuration of a channel mismatch came from, for its error: a params
     file without ``sensors.names`` leaves the default full-state sensors in place."""
-    if "channel" not in message:
+    if "data has no channel" not in message:
         return ""
     if params_file:
         from payload_id.config import ConfigError, find_msg_config, load_params_file
@@ -277,10 +278,17 @@ def _available_memory() -> float | None:
     import os
 
     limits = []
-    try:
-        limits.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (AttributeError, ValueError, OSError):
+    try:  # MemAvailable: free memory and the page cache the kernel can reclaim
+        with open("/proc/meminfo") as fh:
+            limits += [int(line.split()[1]) * 1024 for line in fh
+                       if line.startswith("MemAvailable:")]
+    except (OSError, ValueError, IndexError):
         pass
+    if not limits:
+        try:
+            limits.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (AttributeError, ValueError, OSError):
+            pass
     try:
         import resource
 

@@ -322,7 +322,10 @@ def load_params_file(path: str | Path, node_name: str, namespace: str = "") -> d
     fqn = fully_qualified_name(node_name, namespace)
     for entry in store.entries:
         last = entry.rstrip("/").rsplit("/", 1)[-1]
+        # a typo: about as long as the name and close to it; a longer name that starts with it
+        # (identifier_fast, identifier2: another node's section) is not one
         if last not in ("*", "**", node_name) and not node_name_matches(entry, fqn) \
+                and not last.startswith(node_name) and abs(len(last) - len(node_name)) <= 2 \
                 and difflib.SequenceMatcher(None, last, node_name).ratio() >= 0.8:
             warnings.warn(f"params file {path}: section {entry!r} applies to no node named "
                           f"{node_name!r} (did you mean {node_name!r}?); it is ignored, as rcl "
@@ -347,7 +350,8 @@ def check_sensor_consistency(simulator: dict[str, Any], identifier: dict[str, An
 
 
 # --- parameter declarations shared by the nodes, `payload-id identify` and replay ----------------
-from payload_id.identification.pipeline import METHODS, IdentifierConfig  # noqa: E402
+from payload_id.identification.pipeline import (METHODS, ConfigFieldError,  # noqa: E402
+                                                IdentifierConfig)
 from payload_id.model.parameters import (PAYLOAD_INERTIA_MAX, PAYLOAD_MASS_MAX,  # noqa: E402
                                          ParameterRangeError, PlantParameters)
 from payload_id.model.sensors import KINDS, SensorConfigError, SensorSet  # noqa: E402
@@ -443,17 +447,24 @@ def sensors_from_params(params: dict[str, Any], plant: PlantParameters) -> Senso
 
 
 def identifier_config_from_params(params: dict[str, Any]) -> IdentifierConfig:
-    """IdentifierConfig from resolved flat parameters (plant.*, sensors.*, identification.*)."""
+    """IdentifierConfig from resolved flat parameters (plant.*, sensors.*, identification.*;
+    ``nominal_payload_*`` when present: :attr:`IdentifierConfig.nominal_payload`)."""
     plant = plant_from_params(params, with_payload=False)
     sensors = sensors_from_params(params, plant)
     g = lambda k: params[f"identification.{k}"]  # noqa: E731
+    nominal = ((params["nominal_payload_mass"], params["nominal_payload_inertia"])
+               if "nominal_payload_mass" in params else None)
     try:
         return IdentifierConfig(
             plant=plant, sensors=sensors, method=g("method"),
             observer_order=g("observer_order") or None, era_alpha=g("era_alpha"),
             era_beta=g("era_beta"), order=g("order") or None,
             rigid_frequency=g("rigid_frequency"), max_relative_sd=g("max_relative_sd"),
-            max_frequency_mismatch=g("max_frequency_mismatch"))
+            max_frequency_mismatch=g("max_frequency_mismatch"), nominal_payload=nominal)
+    except ConfigFieldError as exc:
+        name = ("nominal_payload_mass" if exc.field == "nominal_payload"
+                else f"identification.{exc.field}")
+        raise ParameterError(name, str(exc)) from exc
     except ValueError as exc:
         raise ParameterError("identification", str(exc)) from exc
 
@@ -461,8 +472,9 @@ def identifier_config_from_params(params: dict[str, Any]) -> IdentifierConfig:
 def load_identifier_params(path: str | Path | None, node_name: str = "identifier",
                            overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The identification's parameters (plant, sensors, ``identification.*``,
-    ``sample_rate``) of a ROS 2 params file (``/**`` and ``identifier`` sections), resolved
-    and range-checked as the node resolves them.
+    ``sample_rate``, and the node's ``nominal_payload_*``, the prior of the window checks) of a
+    ROS 2 params file (``/**`` and ``identifier`` sections), resolved and range-checked as the
+    node resolves them.
 
     Every name in those sections is checked as the identifier node checks it, also the node's
     own (``window``, ``hop``, ...) that identification does not use: a misspelled key
@@ -473,10 +485,10 @@ def load_identifier_params(path: str | Path | None, node_name: str = "identifier
     raw = load_params_file(find_msg_config(str(path)), node_name) if path else {}
     check_ros_types(IdentifierNode.PARAMETERS, raw)  # a file that also starts the ROS 2 node
     raw.update(overrides or {})
-    resolve(IdentifierNode.PARAMETERS, raw)  # the node's names: raises on an unknown one
+    full = resolve(IdentifierNode.PARAMETERS, raw)  # the node's names: raises on an unknown one
     specs = PLANT_PARAMETERS + SENSOR_PARAMETERS + IDENTIFICATION_PARAMETERS + TIME_PARAMETERS
-    known = {s.name for s in specs}
-    return resolve(specs, {k: v for k, v in raw.items() if k in known})
+    keep = {s.name for s in specs} | {"nominal_payload_mass", "nominal_payload_inertia"}
+    return {k: v for k, v in full.items() if k in keep}
 
 
 def load_identifier_config(path: str | Path | None, node_name: str = "identifier",

@@ -328,7 +328,8 @@ def test_records_as_spreadsheets_and_matlab_write_them_are_read_or_named(tmp_pat
     text = rec.read_text()
     ref = run("identify", str(rec), "--method", "modal").stdout
     assert "status   OK" in ref
-    variants = {"bom.csv": "\ufeff" + text, "comment.csv": "# exported 2026-12-15\n# rig 3\n" + text}
+    variants = {"bom.csv": "\ufeff" + text, "comment.csv": "# exported 2026-12-15\n# rig 3\n" + text,
+                "blank.csv": "\n,,\n" + text}   # a blank first line had been an IndexError
     for name, body in variants.items():
         (tmp_path / name).write_text(body, encoding="utf-8")
         r = run("identify", str(tmp_path / name), "--method", "modal")
@@ -428,12 +429,14 @@ def test_an_integer_for_a_double_parameter_is_refused_everywhere_as_rclpy_refuse
 
 
 def test_a_misspelled_node_section_is_named_once(tmp_path):
-    # rcl ignores a `/**/identifer:` section without a word; identify says so (once, although
-    # it reads the file twice), and keeps going as the node would
-    src = Path(__file__).resolve().parent.parent / "msg_configs" / "paper_full_states.yaml"
+    # rcl ignores a `/**/identifer:` section without a word; identify says so, and keeps going
+    # as the node would; another node's section (identifier_fast) is not a typo
+    src = Path(__file__).resolve().parent.parent / "msg_configs"
+    body = (src / "paper_full_states.yaml").read_text()
     typo = tmp_path / "typo.yaml"
-    typo.write_text(src.read_text() + "\n/**/identifer:\n  ros__parameters:\n"
-                    "    identification:\n      method: ml\n")
+    typo.write_text(body + "\n/**/identifer:\n  ros__parameters:\n"
+                    "    identification:\n      method: ml\n"
+                    "/**/identifier_fast:\n  ros__parameters:\n    window: 0.5\n")
     rec = tmp_path / "rec.csv"
     assert run("simulate", str(rec)).returncode == 0
     r = run("identify", str(rec), "--params-file", str(typo))
@@ -441,3 +444,11 @@ def test_a_misspelled_node_section_is_named_once(tmp_path):
     assert len(warn) == 1 and "section '/**/identifer' applies to no node named 'identifier'" \
         in warn[0], r.stderr
     assert "method paper" in r.stdout, r.stdout   # the section was ignored, as by rcl
+    # a channel mismatch reads the file a second time (to say where the sensors came from):
+    # still one warning
+    sg = tmp_path / "sg.csv"
+    assert run("simulate", str(sg), "--params-file",
+               str(src / "paper_strain_gauges.yaml")).returncode == 0
+    r = run("identify", str(sg), "--params-file", str(typo))
+    assert r.returncode == 2 and "(the sensors of " in r.stderr, r.stderr
+    assert len([x for x in r.stderr.splitlines() if x.startswith("warning: ")]) == 1, r.stderr

@@ -814,18 +814,24 @@ def test_config_and_window_name_wrong_types_and_misspelled_options():
     s = full_state_sensors(2)
     bad = [({"plant": {}}, "plant must be a PlantParameters, got dict"),
            ({"sensors": list(s.channels)}, "sensors must be a SensorSet"),
-           ({"max_relative_sd": "0.05"}, "max_relative_sd must be a number in (0, inf]"),
-           ({"max_relative_sd": -1.0}, "max_relative_sd must be a number in (0, inf]"),
+           ({"max_relative_sd": "0.05"}, "max_relative_sd must be a number in [0, inf)"),
+           ({"max_relative_sd": -1.0}, "max_relative_sd must be a number in [0, inf)"),
+           ({"rigid_frequency": math.inf}, "rigid_frequency must be a number in [0, inf)"),
            ({"min_mpc": 2}, "min_mpc must be a number in [0, 1]"),
+           ({"nominal_payload": (100.0, -1.0)}, "nominal_payload must be (mass [kg], inertia"),
+           ({"nominal_payload": (100.0,)}, "nominal_payload must be (mass [kg], inertia"),
            ({"options": {"mismatch_flor": 1.0}}, "did you mean 'mismatch_floor'?")]
     for change, text in bad:
         kw = {"plant": PAPER_PLANT, "sensors": s, **change}
         with pytest.raises(ValueError) as info:
             IdentifierConfig(**kw)
         assert text in str(info.value), (change, str(info.value))
-    # every option the methods read is accepted
+    # every option the methods read is accepted, and the bounds the node's parameters allow
+    # (0 for each of these: identification.rigid_frequency etc. have minimum 0)
     from payload_id.identification.pipeline import OPTIONS
     IdentifierConfig(PAPER_PLANT, s, options={k: None for k in OPTIONS})
+    IdentifierConfig(PAPER_PLANT, s, rigid_frequency=0.0, max_relative_sd=0, min_mpc=0.0,
+                     max_frequency_mismatch=np.float64(0.0), nominal_payload=(np.int64(5), 0))
     # lists and float32 are converted, as arrays would be; objects and scalars are named
     w, _ = _window(s)
     cfg = IdentifierConfig(PAPER_PLANT, s, method="modal")
@@ -854,3 +860,31 @@ def test_stamps_in_milliseconds_are_named_not_misread_as_a_mode_not_seen(method)
     w10 = Window(w.t[::10] * 1.0, w.tau[::10], w.y[:, ::10], w.channels)
     assert not any("stamps in seconds" in r for r in identify(
         w10, IdentifierConfig(PAPER_PLANT, s, method=method)).reasons)
+
+
+def test_the_window_checks_use_the_nominal_payload_the_node_is_given():
+    """The short-window note compares with the slowest mode at the prior payload: the node's
+    nominal_payload_* (the one its start check used), not the plant's default 100 kg; with a
+    10 kg payload the first mode's period is 0.088 s, so a 0.12 s window is 1.4 periods."""
+    from payload_id.config import identifier_config_from_params, load_identifier_params
+    from payload_id.identification.pipeline import slowest_period
+
+    s = full_state_sensors(2)
+    light = PAPER_PLANT.replace(payload_mass=10.0, payload_inertia=20.0)
+    r = simulate(ManipulatorModel(light), s, PaperBurst(), 0.12, 1e-3)
+    w = Window(r.t, r.tau, add_noise(r.y, 0.2, 1)[0], s.names)
+    default = IdentifierConfig(PAPER_PLANT, s, method="modal")
+    nominal = default.replace(nominal_payload=(10.0, 20.0))
+    assert slowest_period(default) == pytest.approx(0.2135, abs=1e-4)
+    assert slowest_period(nominal) == pytest.approx(
+        2 * math.pi / ManipulatorModel(light).natural_frequencies[1], rel=1e-12)
+    assert 0.08 < slowest_period(nominal) < 0.1
+    a, b = identify(w, default), identify(w, nominal)
+    assert a.status != OK and b.status == a.status, (a.reasons, b.reasons)
+    assert any("100 kg and 200 kg m^2" in x for x in a.reasons), a.reasons
+    assert not any("shorter than one period" in x for x in b.reasons), b.reasons
+    assert b.quality["window_periods"] == pytest.approx(0.12 / slowest_period(nominal))
+    # the params file's nominal payload reaches the config (identify, the node)
+    cfg = identifier_config_from_params(load_identifier_params(
+        None, overrides={"nominal_payload_mass": 10.0, "nominal_payload_inertia": 20.0}))
+    assert cfg.prior_payload == (10.0, 20.0)

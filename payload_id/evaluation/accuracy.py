@@ -391,7 +391,7 @@ def format_report(rep: AccuracyReport, scen: dict[str, Scenario] | None = None) 
         for text, x, ok in rep.targets:
             lines.append(f"- [{'x' if ok else ' '}] {text}: measured {x:.4g}"
                          + ("" if ok else "  (NOT MET)"))
-        if rep.seeds < 20:
+        if 2 <= rep.seeds < 20:
             lines.append(f"- note: from {rep.seeds} seeds an SD is known to about "
                          f"{100 / math.sqrt(2 * (rep.seeds - 1)):.0f} % (1 / sqrt(2 (n - 1))), "
                          "so these checks can fail by chance; docs/accuracy.md judges them on "

@@ -6,6 +6,7 @@ non-zero modes with the complex lambda^2 (Eq. 47-54). No filtering, no weighting
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
@@ -73,7 +74,11 @@ class Window:
         # lists, ints and float32 become float64 arrays (what every method computes in);
         # complex arrays are kept for check_window to name, anything else is named here
         for name in ("t", "tau", "y"):
-            a = np.asarray(getattr(self, name))
+            try:
+                a = np.asarray(getattr(self, name))
+            except ValueError as exc:  # ragged nested lists (numpy >= 1.24)
+                raise IdentificationError(f"window {name} is not an array of samples: "
+                                          f"{exc}") from None
             if a.dtype.kind not in "biufc":
                 raise IdentificationError(f"window {name} is not numeric (dtype {a.dtype}): "
                                           "samples must be real numbers")
@@ -93,6 +98,15 @@ class Window:
 MISMATCH_FLOOR = 1e-5
 
 
+class ConfigFieldError(ValueError):
+    """An :class:`IdentifierConfig` field out of its range; ``field`` names it (the node
+    reports it as the parameter ``identification.<field>``)."""
+
+    def __init__(self, field_name: str, message: str):
+        super().__init__(message)
+        self.field = field_name
+
+
 #: the method options ``IdentifierConfig.options`` may set (each read where its method runs,
 #: defaults in docs/accuracy.md); any other name is refused, a typo must not leave a default
 OPTIONS = frozenset({
@@ -108,7 +122,9 @@ class IdentifierConfig:
     """Prior knowledge and settings of the identifier.
 
     plant: the link (L, rho, E, I, n_modes, coefficients); its payload fields are not used to
-    identify, only as the prior of the window-length note (:func:`note_short_window`).
+    identify. nominal_payload: (kg, kg m^2), the payload expected, None = the plant's payload
+    fields; it only sets the slowest flexible mode that the window checks compare with
+    (:func:`note_short_window`, the Nyquist check of :func:`check_window`).
     observer_order: OKID p; None = the smallest p with p m >= 2N (deadbeat observer possible),
     which keeps the observer least squares unique for the paper's single-sinusoid input. era_alpha/era_beta: Hankel block rows/columns. order: ERA model
     order, None = the largest singular-value gap (checked against the model's 2N).
@@ -131,6 +147,7 @@ class IdentifierConfig:
     min_mpc: float = 0.9
     max_frequency_mismatch: float = 1e-3
     options: Mapping[str, Any] = field(default_factory=dict)
+    nominal_payload: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.plant, PlantParameters):
@@ -140,15 +157,21 @@ class IdentifierConfig:
                              f"SensorSet(channels)), got {type(self.sensors).__name__}")
         if self.method not in METHODS:
             raise ValueError(f"method {self.method!r} is not one of {METHODS}")
-        for name, low, high in (("rigid_frequency", 0.0, math.inf),
-                                ("max_relative_sd", 0.0, math.inf), ("min_mpc", 0.0, 1.0),
-                                ("max_frequency_mismatch", 0.0, math.inf)):
+        for name, high in (("rigid_frequency", math.inf), ("max_relative_sd", math.inf),
+                           ("min_mpc", 1.0), ("max_frequency_mismatch", math.inf)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                    or not (low < v <= high if name != "min_mpc" else low <= v <= high):
-                raise ValueError(f"{name} must be a number in "
-                                 f"{'[' if name == 'min_mpc' else '('}{low:g}, {high:g}], "
-                                 f"got {v!r}")
+                    or not 0.0 <= v <= high or (high == math.inf and not math.isfinite(v)):
+                raise ConfigFieldError(name, f"{name} must be a number in [0, {high:g}"
+                                       f"{')' if high == math.inf else ']'}, got {v!r}")
+        if self.nominal_payload is not None:
+            pm = tuple(self.nominal_payload)
+            if len(pm) != 2 or not all(isinstance(x, (int, float, np.integer, np.floating))
+                                       and not isinstance(x, bool) and math.isfinite(x)
+                                       and x >= 0 for x in pm):
+                raise ConfigFieldError("nominal_payload", "nominal_payload must be (mass [kg], "
+                                       f"inertia [kg m^2]), finite and >= 0, got {pm!r}")
+            object.__setattr__(self, "nominal_payload", (float(pm[0]), float(pm[1])))
         if not isinstance(self.options, Mapping):
             raise ValueError(f"options must be a mapping, got {type(self.options).__name__}")
         unknown = sorted(set(self.options) - OPTIONS)
@@ -175,6 +198,14 @@ class IdentifierConfig:
         """The plant's :class:`ManipulatorModel`, shared by every config with equal ``plant``
         (building one evaluates the mode-shape integrals; the model is read-only)."""
         return cached_model(self.plant)
+
+    @property
+    def prior_payload(self) -> tuple[float, float]:
+        """(m_e [kg], J_e [kg m^2]) the window checks assume: ``nominal_payload``, or the
+        plant's payload fields."""
+        if self.nominal_payload is not None:
+            return self.nominal_payload
+        return float(self.plant.payload_mass), float(self.plant.payload_inertia)
 
     @property
     def expected_order(self) -> int:
@@ -264,8 +295,8 @@ def record_span(window: Window, est: Estimate) -> None:
 
 
 #: check_window refuses a sample interval whose Nyquist frequency is below the slowest flexible
-#: mode of the configured plant divided by this (a payload up to 16x heavier, whose frequency
-#: is about 4x lower, is still allowed): stamps in ms or sample counts read as seconds
+#: mode at the prior payload divided by this (a payload up to 16x heavier, whose frequency is
+#: about 4x lower, is still allowed): stamps in ms or sample counts read as seconds
 NYQUIST_PAYLOAD_MARGIN = 4.0
 
 
@@ -323,12 +354,12 @@ def check_window(window: Window, config: IdentifierConfig, est: Estimate,
         est.flag(ERROR, f"the stamps do not increase: t runs from {window.t[0]:.9g} to "
                  f"{window.t[-1]:.9g} s (reversed or constant time column?)")
         return None
-    flexible = [w for w in config.model.natural_frequencies if w > config.rigid_frequency]
-    if flexible and math.pi / dt < min(flexible) / NYQUIST_PAYLOAD_MARGIN:
+    slowest = slowest_flexible_frequency(config)
+    if slowest > 0 and math.pi / dt < slowest / NYQUIST_PAYLOAD_MARGIN:
         est.flag(ERROR, f"sample interval {dt:.6g} s: its Nyquist frequency {math.pi / dt:.4g} "
-                 f"rad/s is far below the slowest flexible mode ({min(flexible):.4g} rad/s with "
-                 "the configured plant's payload), so no flexible mode can be identified: are "
-                 "the stamps in seconds (not ms or sample counts)?")
+                 f"rad/s is far below the slowest flexible mode ({slowest:.4g} rad/s with the "
+                 "prior payload), so no flexible mode can be identified: are the stamps in "
+                 "seconds (not ms or sample counts)?")
         return None
     jitter = float(np.max(np.abs(dts - dt))) / dt
     est.quality["stamp_jitter"] = jitter
@@ -451,17 +482,31 @@ def realize(window: Window, config: IdentifierConfig, est: Estimate) -> PaperRea
     return PaperRealization(u, ys, u_scale, y_scale, ok, real)
 
 
-def slowest_period(config: IdentifierConfig, mass: float, inertia: float) -> float:
-    """Period [s] of the lowest flexible mode of the configured link carrying the payload
-    (mass [kg], inertia [kg m^2]): 2 pi / omega_2 (0 when the plant has no flexible mode)."""
-    omega = config.model.natural_frequencies_at(mass, inertia)
-    flexible = [w for w in omega if w > config.rigid_frequency]
-    return 2.0 * math.pi / min(flexible) if flexible else 0.0
+@functools.lru_cache(maxsize=64)
+def _slowest_flexible(plant: PlantParameters, mass: float, inertia: float,
+                      rigid_frequency: float) -> float:
+    omega = cached_model(plant).natural_frequencies_at(mass, inertia)
+    flexible = [float(w) for w in omega if w > rigid_frequency]
+    return min(flexible) if flexible else 0.0
+
+
+def slowest_flexible_frequency(config: IdentifierConfig) -> float:
+    """omega_2 [rad/s], the lowest flexible mode of the configured link carrying the prior
+    payload (:attr:`IdentifierConfig.prior_payload`); 0 when the plant has no flexible mode.
+    Cached: :func:`check_window` asks for it on every window."""
+    return _slowest_flexible(config.plant, *config.prior_payload, float(config.rigid_frequency))
+
+
+def slowest_period(config: IdentifierConfig) -> float:
+    """2 pi / :func:`slowest_flexible_frequency` [s] (0 without a flexible mode): the shortest
+    window that resolves every mode, as the identifier node checks its ``window`` at start."""
+    omega = slowest_flexible_frequency(config)
+    return 2.0 * math.pi / omega if omega > 0 else 0.0
 
 
 def note_short_window(window: Window, config: IdentifierConfig, est: Estimate) -> None:
     """When ``est`` is not OK and the window lasts less than one period of the slowest
-    flexible mode (at the payload in ``config.plant``, the prior), say so beside the other
+    flexible mode (at the prior payload, :attr:`IdentifierConfig.prior_payload`), say so beside the other
     reasons, at the estimate's own status: under noise such a window cannot resolve that
     mode, and the method's own reason ("mode not seen above the noise", "no positive
     payload", "uninformative") does not name the cause. Noise-free, shorter windows can
@@ -474,16 +519,16 @@ def note_short_window(window: Window, config: IdentifierConfig, est: Estimate) -
     if not (math.isfinite(first) and math.isfinite(last) and last > first):
         return
     length = (last - first) * K / (K - 1)       # K samples of dt each
-    mass, inertia = config.plant.payload_mass, config.plant.payload_inertia
-    period = slowest_period(config, mass, inertia)
+    period = slowest_period(config)
     if not period > 0:
         return
     est.quality["window_periods"] = length / period
     if length < period:
+        mass, inertia = config.prior_payload
         est.flag(est.status, f"the window ({length:.4g} s, {K} samples) is shorter than one "
-                 f"period of the slowest flexible mode ({period:.4g} s with the configured "
-                 f"plant's payload, {mass:g} kg and {inertia:g} kg m^2): under noise it cannot resolve "
-                 f"that mode; use windows of at least {period:.3g} s")
+                 f"period of the slowest flexible mode ({period:.4g} s with the prior payload, "
+                 f"{mass:g} kg and {inertia:g} kg m^2): under noise it cannot resolve that "
+                 f"mode; use windows of at least {period:.3g} s")
 
 
 def identify(window: Window, config: IdentifierConfig) -> Estimate:

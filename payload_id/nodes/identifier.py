@@ -202,8 +202,7 @@ class IdentifierNode:
                 f"era_alpha + era_beta + 2 = {era_need} samples do not fit in the window "
                 f"({self.window_samples} samples): every window would fail; lower "
                 "identification.era_alpha/era_beta or lengthen window"))
-        slowest = slowest_period(self.config, p["nominal_payload_mass"],
-                                  p["nominal_payload_inertia"])
+        slowest = slowest_period(self.config)  # at the nominal payload (config.prior_payload)
         if p["window"] < slowest:
             raise ParameterError("window", f"{p['window']} s is shorter than one period of the "
                                            f"slowest flexible mode ({slowest:.4g} s with the "
