@@ -485,7 +485,9 @@ def host_simulator(runtime: Runtime, node: Any) -> SimulatorStats:
         wait["timer"] = runtime.create_timer(WAIT_POLL_S, wait_tick)
     else:
         runtime.log("info", f"{SIMULATION_STARTS} (wait_for_subscribers 0: without waiting "
-                            "for subscribers)")
+                            "for subscribers; a subscriber gets only the samples published "
+                            "after discovery matched it, even one started first: "
+                            "-p wait_for_subscribers:=1 loses none)")
         start()
     runtime.spin()
     if state["first"] is not None:
