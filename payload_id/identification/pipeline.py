@@ -506,7 +506,7 @@ def slowest_period(config: IdentifierConfig) -> float:
 
 def note_short_window(window: Window, config: IdentifierConfig, est: Estimate) -> None:
     """When ``est`` is not OK and the window lasts less than one period of the slowest
-    flexible mode (at the prior payload, :attr:`IdentifierConfig.prior_payload`), say so beside the other
+    flexible mode (at :attr:`IdentifierConfig.prior_payload`), say so beside the other
     reasons, at the estimate's own status: under noise such a window cannot resolve that
     mode, and the method's own reason ("mode not seen above the noise", "no positive
     payload", "uninformative") does not name the cause. Noise-free, shorter windows can
