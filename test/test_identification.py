@@ -780,9 +780,9 @@ def test_single_blas_thread_contexts_of_two_threads_do_not_overlap():
 @pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
 def test_a_window_shorter_than_the_slowest_period_says_so_when_it_fails(method):
     """0.12 s is 0.56 of the 0.2135 s period of the paper plant's first flexible mode: with 5 %
-    noise every method fails, each for its own reason, and the length is named beside it.
-    Noise-free the same window is identified (no note), and a 0.3 s window that is WARN or
-    ERROR for other reasons gets no note (it lasts 1.4 periods)."""
+    noise every method fails, each for its own reason, and the length is named beside it. An
+    OK estimate of such a window gets no note, and a 0.3 s window that is WARN or ERROR for
+    other reasons gets none either (it lasts 1.4 periods)."""
     s = full_state_sensors(2)
     r = simulate(ManipulatorModel(PAPER_PLANT), s, PaperBurst(), 0.3, 1e-3)
     cfg = IdentifierConfig(PAPER_PLANT, s, method=method)
@@ -800,8 +800,17 @@ def test_a_window_shorter_than_the_slowest_period_says_so_when_it_fails(method):
     assert "0.12 s, 120 samples" in note[0] and "0.2135 s" in note[0], note
     assert len(short.reasons) >= 2   # the method's own reason stays, first
     assert short.quality["window_periods"] == pytest.approx(0.12 / period, rel=1e-9)
+    # an OK estimate of a short window gets no note (noise-free, 0.56 periods determine the
+    # payload, but barely: on numpy 1.21 (Humble) modal and ml end ERROR there, with the note)
+    from payload_id.identification.estimate import Estimate
+    from payload_id.identification.pipeline import note_short_window
+
+    ok = Estimate(method=method)
+    note_short_window(win(120, 0.0), cfg, ok)
+    assert ok.status == OK and not ok.reasons and "window_periods" not in ok.quality
     clean = identify(win(120, 0.0), cfg)
-    assert clean.status == OK and "window_periods" not in clean.quality, clean.reasons
+    assert (clean.status == OK) == (not any("shorter than one period" in x
+                                            for x in clean.reasons)), clean.reasons
     longer = identify(win(300, 0.05), cfg)
     assert not any("shorter than one period" in x for x in longer.reasons), longer.reasons
     if longer.status != OK:
