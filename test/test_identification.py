@@ -779,40 +779,51 @@ def test_single_blas_thread_contexts_of_two_threads_do_not_overlap():
 
 @pytest.mark.parametrize("method", ["paper", "modal", "ml", "frequency"])
 def test_a_window_shorter_than_the_slowest_period_says_so_when_it_fails(method):
-    """0.12 s is 0.56 of the 0.2135 s period of the paper plant's first flexible mode: with 5 %
-    noise every method fails, each for its own reason, and the length is named beside it. An
-    OK estimate of such a window gets no note, and a 0.3 s window that is WARN or ERROR for
-    other reasons gets none either (it lasts 1.4 periods)."""
+    """0.12 s is 0.56 of the 0.2135 s period of the paper plant's first flexible mode. A WARN
+    or ERROR estimate of such a window names the length after its own reasons, at its own
+    status; an OK one gets no note; a 0.3 s window (1.4 periods) that fails for other reasons
+    gets none either. At 5 % noise the methods' outcomes on 0.12 s differ between numerical
+    stacks (numpy 2.4: every method ERROR; 2.5: modal WARN, ml OK within its SD; 1.21,
+    noise-free: modal and ml ERROR), so the rule is checked whatever the outcome, and on the
+    note itself for each status."""
+    from payload_id.identification.estimate import WARN, Estimate
+    from payload_id.identification.pipeline import note_short_window
+
     s = full_state_sensors(2)
     r = simulate(ManipulatorModel(PAPER_PLANT), s, PaperBurst(), 0.3, 1e-3)
     cfg = IdentifierConfig(PAPER_PLANT, s, method=method)
     period = 2 * math.pi / ManipulatorModel(PAPER_PLANT).natural_frequencies[1]
     assert period == pytest.approx(0.2135, abs=1e-4)
 
-    def win(n, noise):
-        y = add_noise(r.y[:, :n], noise, 3)[0] if noise else r.y[:, :n]
+    def win(n, noise, seed=3):
+        y = add_noise(r.y[:, :n], noise, seed)[0] if noise else r.y[:, :n]
         return Window(r.t[:n], r.tau[:n], y, s.names)
 
-    short = identify(win(120, 0.05), cfg)
-    assert short.status == ERROR and math.isnan(short.mass)
-    note = [x for x in short.reasons if "shorter than one period" in x]
-    assert len(note) == 1 and short.reasons[-1] == note[0], short.reasons
-    assert "0.12 s, 120 samples" in note[0] and "0.2135 s" in note[0], note
-    assert len(short.reasons) >= 2   # the method's own reason stays, first
-    assert short.quality["window_periods"] == pytest.approx(0.12 / period, rel=1e-9)
-    # an OK estimate of a short window gets no note (noise-free, 0.56 periods determine the
-    # payload, but barely: on numpy 1.21 (Humble) modal and ml end ERROR there, with the note)
-    from payload_id.identification.estimate import Estimate
-    from payload_id.identification.pipeline import note_short_window
+    def notes(est):
+        return [x for x in est.reasons if "shorter than one period" in x]
 
+    # the note on each status: appended last at ERROR and WARN (status kept), none at OK
+    for level in (ERROR, WARN):
+        est = Estimate(method=method)
+        est.flag(level, "the method's own reason")
+        note_short_window(win(120, 0.0), cfg, est)
+        assert est.status == level and len(est.reasons) == 2 and notes(est) == est.reasons[1:]
+        assert "0.12 s, 120 samples" in est.reasons[1] and "0.2135 s" in est.reasons[1]
+        assert "100 kg and 200 kg m^2" in est.reasons[1]
+        assert est.quality["window_periods"] == pytest.approx(0.12 / period, rel=1e-9)
     ok = Estimate(method=method)
     note_short_window(win(120, 0.0), cfg, ok)
     assert ok.status == OK and not ok.reasons and "window_periods" not in ok.quality
-    clean = identify(win(120, 0.0), cfg)
-    assert (clean.status == OK) == (not any("shorter than one period" in x
-                                            for x in clean.reasons)), clean.reasons
+    # identify() applies it to every method's outcome, noisy and noise-free
+    for w in (win(120, 0.05), win(120, 0.05, 4), win(120, 0.0)):
+        est = identify(w, cfg)
+        if est.status == OK:
+            assert not notes(est), est.reasons
+        else:
+            assert len(notes(est)) == 1 and est.reasons[-1] == notes(est)[0], est.reasons
+            assert len(est.reasons) >= 2   # the method's own reason stays, first
     longer = identify(win(300, 0.05), cfg)
-    assert not any("shorter than one period" in x for x in longer.reasons), longer.reasons
+    assert not notes(longer), longer.reasons
     if longer.status != OK:
         assert longer.quality["window_periods"] == pytest.approx(0.3 / period, rel=1e-9)
 
