@@ -111,7 +111,7 @@ FULL = Plan(
     name="full", repeats=7, windows=(0.5, 1.8, 5.0, 10.0), orders=(2, 4, 8, 16, 32, 64, 128),
     gauges=(1, 3, 6, 10), noise=0.05, memory_windows=(1.8, 10.0),
     alt_excitations=("paper", "prbs"), alt_noise=(0.0, 1e-3, 0.05), alt_seeds=5,
-    srim_horizons=(10, 20, 50), srim_full_horizon=20, okid_era=(30, 14, 15),
+    srim_horizons=(2, 5, 10, 20, 50), srim_full_horizon=20, okid_era=(30, 14, 15),
     n4sid_rows=(5, 10), mdof_defaults=True, sim_steps=5000, node_seconds=5.0,
     dds_runs=((1.0, 13.8), (2.0, 13.8), (5.0, 13.8), (10.0, 13.8), (0.0, 13.8)),
     bag_seconds=30.0)
@@ -119,7 +119,7 @@ FULL = Plan(
 QUICK = Plan(
     name="quick", repeats=2, windows=(0.5, 1.8), orders=(2, 4), gauges=(1,), noise=0.05,
     memory_windows=(1.8,), alt_excitations=("paper",), alt_noise=(0.0,), alt_seeds=1,
-    srim_horizons=(10,), srim_full_horizon=None, okid_era=(30, 14, 15), n4sid_rows=(5,),
+    srim_horizons=(2,), srim_full_horizon=None, okid_era=(30, 14, 15), n4sid_rows=(5,),
     mdof_defaults=False, sim_steps=300, node_seconds=0.5, dds_runs=((5.0, 3.0),),
     bag_seconds=2.6, replay_repeats=1)
 
