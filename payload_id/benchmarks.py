@@ -518,17 +518,42 @@ def _payload_from_realization(a: np.ndarray, c: np.ndarray, model, cd, cv, ca
     return out
 
 
+#: the rigid-mode frequency limit [rad/s] of both back ends on third-party realizations (the
+#: IdentifierConfig default)
+ALT_RIGID_FREQUENCY = 2.0
+#: suffix of the third-party rows whose payload comes from the realization's frequencies
+FREQUENCY_LS = " + frequency LS"
+
+
+def _srim_name(horizon: int, frequency_ls: bool) -> str:
+    """The report's name of an mdof SRIM (A,C) configuration with its back end."""
+    return f"mdof SRIM h={horizon} (A,C)" + (FREQUENCY_LS if frequency_ls else "")
+
+
+def _is_srim_ac(name: str) -> bool:
+    """An SRIM configuration of the target comparison (A and C realized, either back end)."""
+    return name.startswith("mdof SRIM") and "(A,C)" in name
+
+
 class _Alternatives:
-    """The third-party identifications, each ending in the same payload least squares.
+    """The third-party identifications, each ending in one of payload_id's two payload back ends.
 
     Every one gets the data scaled as the paper chain scales it (torque and each channel to unit
-    RMS), and the realization is rescaled to physical units before the modal extraction."""
+    RMS), and the realization is rescaled to physical units before the modal extraction. The
+    mode-shape back end (:meth:`_payload`) is the paper chain's (Eq. 47-54 on A and C); the
+    frequency back end (:meth:`frequency_payload`) is the fast method's (its mode bands and
+    payload equations on the eigenvalues of A alone), which a realization whose mode shapes
+    are off under noise needs as much as the fast method does."""
 
     def __init__(self, sensors):
+        from payload_id.identification.robust import _omega_band, output_error_model
         from payload_id.model import PAPER_PLANT, ManipulatorModel
 
         self.model = ManipulatorModel(PAPER_PLANT)
         self.cd, self.cv, self.ca = sensors.output_matrices(self.model)
+        self.oe_model = output_error_model(PAPER_PLANT, sensors, DT)
+        self.bands = [_omega_band(self.oe_model, j, ALT_RIGID_FREQUENCY)
+                      for j in range(1, self.oe_model.n_dof)]
         self.names = list(sensors.names)
         self.missing: dict[str, str] = {}
         try:
@@ -557,12 +582,37 @@ class _Alternatives:
         return _payload_from_realization(np.asarray(a, float), np.asarray(c, float), self.model,
                                          self.cd, self.cv, self.ca)
 
-    def mdof_system(self, window, **options):
+    def frequency_payload(self, a) -> dict[str, Any]:
+        """The fast method's payload from a realization's eigenvalues (steps 1 and 4 of
+        :mod:`payload_id.identification.frequency`): each flexible mode's band takes the
+        realized oscillating eigenvalue in it whose damping is nearest the model's, and the
+        payload solves the frequency equations (equal weights; with two frequencies for the two
+        unknowns the weights do not matter). Eigenvalues do not depend on the output scaling."""
+        from payload_id.identification.frequency import (FrequencyMethodError, PayloadEquations,
+                                                         assign_modes)
+
+        lam = np.log(np.linalg.eigvals(np.asarray(a, float)).astype(complex)) / DT
+        omegas = assign_modes(lam, self.bands, ALT_RIGID_FREQUENCY, math.pi / DT,
+                              self.oe_model.zeta)
+        out = {"omegas": sorted(omegas.values()), "mass": math.nan, "inertia": math.nan}
+        try:
+            theta, _, _ = PayloadEquations.build(self.oe_model, omegas,
+                                                 {j: 1.0 for j in omegas}, None).solve()
+        except (FrequencyMethodError, np.linalg.LinAlgError, ValueError):
+            return out  # fewer than two frequencies, or no positive payload fits them
+        out["mass"], out["inertia"] = float(theta[0]), float(theta[1])
+        return out
+
+    def mdof_system(self, window, frequency_ls: bool = False, **options):
+        """mdof.system on the scaled window, then the mode-shape back end or, with
+        ``frequency_ls``, the frequency back end."""
         u, ys, ysc = self._scaled(window)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             real = self.mdof.system(u, ys, dt=DT, **options)
         a, _, c, _ = real
+        if frequency_ls:
+            return self.frequency_payload(a)
         return self._finish(a, c, ysc)
 
     def n4sid(self, window, rows: int):
@@ -590,9 +640,14 @@ def _alt_methods(plan: Plan, alts: _Alternatives, full) -> dict[str, tuple[str, 
             lambda w, cfg=cfg: _est_summary(identify(w, cfg)))
     if alts.mdof is not None:
         for h in plan.srim_horizons:
-            out[f"mdof SRIM h={h} (A,C)"] = (
-                f"method='srim', horizon={h}, order=6, find='AC'",
+            out[_srim_name(h, False)] = (
+                f"method='srim', horizon={h}, order=6, find='AC'; mode-shape back end",
                 lambda w, h=h: alts.mdof_system(w, method="srim", horizon=h, order=6, find="AC"))
+        for h in plan.srim_horizons:
+            out[_srim_name(h, True)] = (
+                f"method='srim', horizon={h}, order=6, find='AC'; frequency back end",
+                lambda w, h=h: alts.mdof_system(w, True, method="srim", horizon=h, order=6,
+                                                find="AC"))
         if plan.srim_full_horizon:
             h = plan.srim_full_horizon
             out[f"mdof SRIM h={h} (A,B,C,D)"] = (
@@ -679,7 +734,8 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
             log(f"alternatives: {kind} excitation, noise {noise:g}")
             seeds = [0] if noise == 0 else list(range(1, plan.alt_seeds + 1))
             wins = _windows(rec, 1.8, noise, seeds)
-            reps = plan.repeats if noise == 0 else max(plan.repeats, len(seeds))
+            # every seed timed equally often (a seed that costs more must not weigh more)
+            reps = -(-plan.repeats // len(seeds)) * len(seeds)
             calls = {}
             counters = {k: 0 for k in methods}
             for name, (_, fn) in methods.items():
@@ -709,7 +765,12 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
         "setup": {"window_s": 1.8, "sensors": list(full.names),
                   "true_omegas": truth_w, "truth": [TRUE_MASS, TRUE_INERTIA],
                   "back_end": "extract_modes(A, C) -> payload_equations -> solve_payload "
-                              "(all non-rigid oscillating modes)",
+                              "(the paper chain's mode-shape least squares, all non-rigid "
+                              "oscillating modes)",
+                  "frequency_back_end": f"rows '{FREQUENCY_LS.strip()}': the eigenvalues of A -> "
+                                        "the fast method's mode bands (assign_modes) -> its "
+                                        "payload equations (PayloadEquations.solve, equal "
+                                        "weights, no rigid inertia)",
                   "scaling": "torque and every channel scaled to unit RMS before the "
                              "realization (as the paper chain does), C rescaled after"},
         "conditions": conditions, "missing": alts.missing}
@@ -726,15 +787,22 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
     out["mdof_markov_check"] = _mdof_markov_check(alts, full)
     out["srim_comparison"] = _srim_verdict(conditions)
     if alts.mdof is not None and plan.srim_horizons:
+        configs = {_srim_name(h, f): (h, f) for h in plan.srim_horizons for f in (False, True)}
+
+        def fastest(noise):  # the fastest SRIM configuration on the paper window at this noise
+            c = next(c for c in conditions if c["excitation"] == "paper" and c["noise"] == noise)
+            return configs[min((k for k in c["methods"] if k in configs),
+                               key=lambda k: c["methods"][k]["time"]["median_ms"])]
+
         log("alternatives: where the time goes (paper excitation, noise-free)")
         try:
-            out["split"] = _time_split(plan, alts, full, min(plan.srim_horizons))
+            out["split"] = _time_split(plan, alts, full, *fastest(0.0))
         except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
             out["split"] = {"error": f"{type(exc).__name__}: {exc}"}
         log("alternatives: where the fast method's time goes (paper excitation, highest noise)")
         try:
-            out["frequency_split"] = _frequency_split(plan, alts, full, min(plan.srim_horizons),
-                                                      max(plan.alt_noise))
+            noise = max(plan.alt_noise)
+            out["frequency_split"] = _frequency_split(plan, alts, full, *fastest(noise), noise)
         except Exception as exc:  # noqa: BLE001 - a failing tool is a result, keep the rest
             out["frequency_split"] = {"error": f"{type(exc).__name__}: {exc}"}
     return out
@@ -743,17 +811,20 @@ def bench_alternatives(plan: Plan, log: _Log) -> dict[str, Any]:
 SMALL_HANKEL = (5, 8)   # (alpha, beta) of the small-Hankel variant in the 3x budget split
 
 
-def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str, Any]:
+def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int,
+                frequency_ls: bool) -> dict[str, Any]:
     """What a 3x speed-up over SRIM would have to fit into, measured on one noise-free paper
-    window, round-robin: SRIM's realization alone, the shared back end alone (on SRIM's
-    realization: the same 6-state A, C as ours), both together, the whole paper chain, its two
+    window, round-robin: SRIM's realization alone (``horizon``: the fastest configuration of
+    the tables on this window, with the frequency back end when ``frequency_ls``), the
+    mode-shape back end alone (on SRIM's realization: the same 6-state A, C as ours), the
+    frequency back end alone, SRIM's configuration whole, the whole paper chain, its two
     factorizations as implemented (numpy's SVD-based least squares for OKID, Eq. 26; the thin
     SVD of the block Hankel matrix for ERA, Eq. 31) on this window's own matrices, and the chain
     with a small Hankel matrix (:data:`SMALL_HANKEL`), with its noise-free mass error and status.
-    ``needed_ms`` = (SRIM + back end) / 3; ``left_ms`` = what would remain of it for our
-    validation, OKID and ERA once the back end every method shares is paid; ``floor_ms`` = the
-    back end + the two factorizations (what this implementation of the chain cannot go below
-    without replacing them)."""
+    ``needed_ms`` = SRIM's configuration / 3; ``left_ms`` = what would remain of it for our
+    validation, OKID and ERA once the mode-shape back end (which the paper chain pays) is paid;
+    ``floor_ms`` = that back end + the two factorizations (what this implementation of the chain
+    cannot go below without replacing them)."""
     from payload_id.identification import identify
     from payload_id.identification.era import hankel
     from payload_id.identification.estimate import Estimate
@@ -792,7 +863,8 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
     timed = time_round_robin({
         "srim_realization": srim_realization,
         "back_end": lambda: alts._finish(a, c, ysc),
-        "srim_total": lambda: alts.mdof_system(w, **options),
+        "frequency_back_end": lambda: alts.frequency_payload(a),
+        "srim_total": lambda: alts.mdof_system(w, frequency_ls, **options),
         "paper_chain": lambda: identify(w, cfg),
         "okid_least_squares": lambda: np.linalg.lstsq(regressor, target, rcond=None),
         "era_svd": lambda: np.linalg.svd(h0, full_matrices=False),
@@ -800,7 +872,7 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
     med = {k: v["stats"]["median_ms"] for k, v in timed.items()}
     needed = med["srim_total"] / TARGET_SRIM_SPEEDUP
     floor = med["back_end"] + med["okid_least_squares"] + med["era_svd"]
-    return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": "paper, noise 0",
+    return {"srim": _srim_name(horizon, frequency_ls), "window": "paper, noise 0",
             "time": {k: v["stats"] for k, v in timed.items()},
             "era": [cfg.era_alpha, cfg.era_beta], "model_order": cfg.expected_order,
             "hankel_shape": list(h0.shape), "regressor_shape": list(regressor.shape),
@@ -808,10 +880,11 @@ def _time_split(plan: Plan, alts: _Alternatives, full, horizon: int) -> dict[str
             "floor_ms": floor, "small_hankel": list(SMALL_HANKEL), "chains": chains}
 
 
-def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
+def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int, frequency_ls: bool,
                      noise: float) -> dict[str, Any]:
     """Where the fast method's time goes on the paper window at ``noise`` (seed 1), round-robin
-    with SRIM + the shared back end on the same window: the whole method, its window checks,
+    with SRIM (``horizon``, ``frequency_ls``: the fastest configuration of the tables on that
+    window) and its back end on the same window: the whole method, its window checks,
     the subspace start, one variable-projection pass from the start (with the window's basis set
     up, as the first pass does), the payload solve and the forced-response test at the method's
     own result. ``needed_ms`` = SRIM's round-robin time / 3; ``floor_ms`` = the window checks,
@@ -836,7 +909,7 @@ def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
     last.columns([res.fit.basis_omegas[j] for j in sorted(res.fit.basis_omegas)])
     options = {"method": "srim", "horizon": horizon, "order": 6, "find": "AC"}
     calls = {
-        "srim_total": lambda: alts.mdof_system(w, **options),
+        "srim_total": lambda: alts.mdof_system(w, frequency_ls, **options),
         "frequency": lambda: identify(w, cfg),
         "window_checks": lambda: check_window(w, cfg, Estimate(method="frequency"),
                                               observer=False),
@@ -851,7 +924,7 @@ def _frequency_split(plan: Plan, alts: _Alternatives, full, horizon: int,
     # each call back to back with itself: warm caches, so the parts add up to the whole
     alone = {k: time_round_robin({k: fn}, reps)[k] for k, fn in calls.items()}
     bb = {k: v["stats"]["median_ms"] for k, v in alone.items()}
-    return {"srim": f"mdof SRIM h={horizon} (A,C)", "window": f"paper, noise {noise:g}, seed 1",
+    return {"srim": _srim_name(horizon, frequency_ls), "window": f"paper, noise {noise:g}, seed 1",
             "round_robin": {k: v["stats"] for k, v in mixed.items()},
             "back_to_back": {k: v["stats"] for k, v in alone.items()}, "passes": res.passes,
             "needed_ms": mixed["srim_total"]["stats"]["median_ms"] / TARGET_SRIM_SPEEDUP,
@@ -878,29 +951,36 @@ def _frequency_split_lines(fs: dict[str, Any] | None) -> list[str]:
     parts = floor + (n - 1) * med["one_pass"] + med["payload_solve"] \
         + med["forced_response_test"]
     verdict = "more than" if floor > fs["needed_ms"] else "within"
-    rows = [[f"{fs['srim']} + the shared back end (the reference)"],
+    rows = [[f"{fs['srim']}, realization and its back end (the reference)"],
             [f"payload_id frequency, the whole method ({n} variable-projection passes here)"],
             ["of it: the window checks"], ["of it: the subspace start"],
             ["of it: one variable-projection pass (columns, projections, Fisher information)"],
             ["of it: the payload solve (characteristic equations, Gauss-Newton)"],
             ["of it: the forced-response test"]]
-    for row, key in zip(rows, ["srim_total", "frequency", "window_checks", "subspace_start",
-                               "one_pass", "payload_solve", "forced_response_test"]):
+    keys = ["srim_total", "frequency", "window_checks", "subspace_start", "one_pass",
+            "payload_solve", "forced_response_test"]
+    for row, key in zip(rows, keys):
         row += [_ms(rr[key]), _ms(bb[key])]
+    slower = sum(rr[k]["median_ms"] > bb[k]["median_ms"] for k in keys)
+    if slower == len(keys):
+        mixed = ("round-robin every part is slower (caches shared with the other calls), and "
+                 "the comparison with SRIM above uses that")
+    else:
+        mixed = (f"round-robin {slower} of the {len(keys)} parts are slower than back to back, "
+                 "and the comparison with SRIM above uses the round-robin times")
+    then = ("before the second pass that settles the frequencies, the payload and the checks"
+            if n >= 2 else "before the payload and the checks")
     L = [f"**Where the fast method's time goes** ({fs['window']}; {rr['frequency']['n']} timed "
          "calls each, all parts round-robin with SRIM as in the tables above, and each part "
          "back to back with itself):", ""]
     L += _table(["part", "round-robin", "back to back"], rows)
-    L += ["", f"3x faster than SRIM on this window means the fast method in "
+    L += ["", f"3x faster than {fs['srim']} on this window means the fast method in "
               f"{_f(fs['needed_ms'])} ms (SRIM's round-robin time / 3). Even back to back, with "
               f"warm caches, the window checks, the start and a single pass take {_f(floor)} ms: "
-              f"{verdict} that budget before the second pass that settles the frequencies, the "
-              f"payload and the checks. With {n} passes the parts add up to {_f(parts)} ms of "
-              f"the whole method's {_f(med['frequency'])} ms back to back (the rest: the "
-              "consistency check between the passes, the rigid inertia, the model's modes at "
-              "the estimate and the estimate's bookkeeping); round-robin every part is slower "
-              "(caches shared with the other calls), and the comparison with SRIM above uses "
-              "that.", ""]
+              f"{verdict} that budget {then}. With {n} pass(es) the parts add up to "
+              f"{_f(parts)} ms of the whole method's {_f(med['frequency'])} ms back to back (the "
+              "rest: the consistency check between the passes, the rigid inertia, the model's "
+              f"modes at the estimate and the estimate's bookkeeping); {mixed}.", ""]
     return L
 
 
@@ -970,7 +1050,7 @@ def _srim_verdict(conditions: list[dict[str, Any]]) -> dict[str, Any]:
 
     for c in conditions:
         methods = c["methods"]
-        srim = [(k, v) for k, v in methods.items() if k.startswith("mdof SRIM") and "(A,C)" in k]
+        srim = [(k, v) for k, v in methods.items() if _is_srim_ac(k)]
         ours_all = [(k, v) for k, v in methods.items() if k.startswith("payload_id")]
         if not srim or not ours_all:
             continue
@@ -1483,13 +1563,15 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
         if sp and "error" not in sp:
             back = _f(sp["time"]["back_end"]["median_ms"])
             share = f"{back} ms of it for" if sp["left_ms"] > 0 else f"less than the {back} ms of"
-            parts.append(f"budget for 3x (noise-free paper window): {_f(sp['needed_ms'])} ms for "
-                         f"the whole paper chain, {share} the back end every method shares; the "
-                         f"back end with the OKID least squares and the ERA Hankel SVD as "
-                         f"implemented take {_f(sp['floor_ms'])} ms")
+            parts.append(f"budget for 3x (noise-free paper window, against {sp['srim']}): "
+                         f"{_f(sp['needed_ms'])} ms for the whole paper chain, {share} the "
+                         f"mode-shape back end it pays; that back end with the OKID least "
+                         f"squares and the ERA Hankel SVD as implemented take "
+                         f"{_f(sp['floor_ms'])} ms")
         fs = alt.get("frequency_split")
         if fs and "error" not in fs:
-            parts.append(f"budget for 3x under noise ({fs['window']}): {_f(fs['needed_ms'])} ms "
+            parts.append(f"budget for 3x, fast method ({fs['window']}, against {fs['srim']}): "
+                         f"{_f(fs['needed_ms'])} ms "
                          f"for the fast method, whose window checks, start and first pass alone "
                          f"take {_f(fs['floor_ms'])} ms (back to back)")
         ratios = [r["speedup_vs_fastest"] for r in sv["rows"] if r.get("speedup_vs_fastest")]
@@ -1750,8 +1832,10 @@ def render_markdown(r: dict[str, Any]) -> str:
                      f"mass error % {'/'.join(METHODS)}"], rows)
         L.append("")
         cold = lat["cold_first_call_ms"]
-        L.append("First call in the process (cold caches: mode-shape integrals, output-error "
-                 "model): " + ", ".join(f"{k} {_f(v)} ms" for k, v in cold.items()) + ".")
+        L.append("First call of each method in the process, in the order "
+                 f"{', '.join(cold)} (cold caches: mode-shape integrals, output-error model; a "
+                 "method called later reuses what an earlier one filled, so only the first is "
+                 "a cold start): " + ", ".join(f"{k} {_f(v)} ms" for k, v in cold.items()) + ".")
         L.append("")
         oo = lat["observer_order"]
         L.append(f"### Against the OKID observer order p (paper chain; "
@@ -1790,15 +1874,17 @@ def render_markdown(r: dict[str, Any]) -> str:
         L.append(f"1.8 s windows, sensors {', '.join(s['sensors'])}, true flexible frequencies "
                  f"{', '.join(f'{w:.4f}' for w in s['true_omegas'])} rad/s, payload "
                  f"{s['truth'][0]:g} kg / {s['truth'][1]:g} kg m^2. Every third-party "
-                 f"realization goes through the same back end: {s['back_end']}; {s['scaling']}. "
+                 f"realization goes through one of payload_id's back ends: {s['back_end']}; "
+                 + (f"{s['frequency_back_end']}; " if s.get("frequency_back_end") else "")
+                 + f"{s['scaling']}. "
                  "Errors: median of |error| over the noise seeds (one window noise-free); "
                  "'physical' counts estimates with m > 0 and J > 0. ω errors of `modal`/`ml` "
                  "are the model's frequencies at their estimate (only ω2 is identified by "
                  "`modal`).")
         L.append("")
         for c in alt["conditions"]:
-            ref = next((k for k in c["methods"] if k.startswith("mdof SRIM") and "(A,C)" in k),
-                       None)
+            srim = [k for k in c["methods"] if _is_srim_ac(k)]
+            ref = min(srim, key=lambda k: c["methods"][k]["time"]["median_ms"]) if srim else None
             t_ref = c["methods"][ref]["time"]["median_ms"] if ref else None
             L.append(f"### {c['excitation']} excitation, noise {c['noise']:g} "
                      f"({c['seeds']} noise seed(s), {c['repeats']} timed calls)")
@@ -1811,7 +1897,8 @@ def render_markdown(r: dict[str, Any]) -> str:
                              _f(w[0]), _f(w[1]), _f(v["mass_err_pct_median_abs"]),
                              _f(v["inertia_err_pct_median_abs"]),
                              f"{v['physical']}/{v['runs']}", v.get("error", "")[:60]])
-            L += _table(["method", "time", f"x {ref or 'SRIM'}", "ω2 err %", "ω3 err %",
+            L += _table(["method", "time", f"time / {ref or 'SRIM'} (the fastest SRIM)",
+                         "ω2 err %", "ω3 err %",
                          "mass err %", "inertia err %", "physical", "failure"], rows)
             L.append("")
         L.append("Parameters, set explicitly: " + "; ".join(
@@ -1824,6 +1911,7 @@ def render_markdown(r: dict[str, Any]) -> str:
             L.append(f"Rule: {sv['rule']}.")
             L.append("")
             rows = []
+            full_name = next((x["srim_full"] for x in sv["rows"] if x.get("srim_full")), None)
             for x in sv["rows"]:
                 if x.get("srim_as_accurate"):
                     b_cfg, b_ms = x["srim_as_accurate"], x["srim_as_accurate_ms"]
@@ -1836,11 +1924,12 @@ def render_markdown(r: dict[str, Any]) -> str:
                              x.get("ours") or f"none ({x.get('ours_best')} is the most accurate)",
                              x.get("ours_ms"), _err_text(x.get("ours_err_pct")),
                              x.get("speedup_vs_fastest"), x["met_vs_fastest"], b_cfg, b_ms, b_err,
-                             b_ratio, x.get("speedup_vs_full")])
+                             b_ratio] + ([x.get("speedup_vs_full")] if full_name else []))
             L += _table(["condition", "fastest SRIM (A,C)", "ms", "payload error",
                          "fastest payload_id as accurate", "ms", "payload error", "speed-up",
                          "met (strict)", "cheapest SRIM (A,C) as accurate as it", "ms",
-                         "payload error", "speed-up", "speed-up vs SRIM h=20 (A,B,C,D)"], rows)
+                         "payload error", "speed-up"]
+                        + ([f"speed-up vs {full_name}"] if full_name else []), rows)
             L.append("")
         sp = alt.get("split")
         if sp and "error" in sp:
@@ -1853,9 +1942,12 @@ def render_markdown(r: dict[str, Any]) -> str:
             L.append("")
             L += _table(["part", "time"], [
                 ["SRIM realization (mdof.system)", _ms(tm["srim_realization"])],
-                ["shared back end (modes + payload least squares, every method pays it)",
-                 _ms(tm["back_end"])],
-                ["SRIM total (realization + back end)", _ms(tm["srim_total"])],
+                ["mode-shape back end (modes + payload least squares: the paper chain pays it, "
+                 "and the SRIM rows without" + FREQUENCY_LS + ")", _ms(tm["back_end"])],
+                ["frequency back end (eigenvalues + frequency equations: the SRIM rows"
+                 + FREQUENCY_LS + ")",
+                 _ms(tm["frequency_back_end"]) if "frequency_back_end" in tm else "-"],
+                [f"{sp['srim']} (realization + its back end)", _ms(tm["srim_total"])],
                 ["payload_id paper chain (validation, OKID, ERA, back end, checks)",
                  _ms(tm["paper_chain"])],
                 [f"of it: the OKID least squares alone "
@@ -1869,11 +1961,12 @@ def render_markdown(r: dict[str, Any]) -> str:
                 budget = (f"after the back end that leaves {_f(sp['left_ms'])} ms for the window "
                           f"checks, OKID and ERA, which take {_f(ours_front)} ms")
             else:
-                budget = (f"the back end alone ({_f(tm['back_end']['median_ms'])} ms) already "
-                          "uses all of it, so with this back end no method that ends in the same "
+                budget = (f"the mode-shape back end alone ({_f(tm['back_end']['median_ms'])} "
+                          "ms) already uses all of it, so no method that ends in the paper's "
                           "payload least squares can be 3x faster than SRIM (our window checks, "
                           f"OKID and ERA take {_f(ours_front)} ms on top)")
-            L.append(f"3x faster than SRIM means the paper chain in {_f(sp['needed_ms'])} ms; "
+            L.append(f"3x faster than {sp['srim']} means the paper chain in "
+                     f"{_f(sp['needed_ms'])} ms; "
                      f"{budget}. {_noisy_srim_text(sv)}")
             verdict = ("more than" if sp["floor_ms"] > sp["needed_ms"] else "within")
             al, be = sp["era"]
@@ -1885,7 +1978,8 @@ def render_markdown(r: dict[str, Any]) -> str:
                      f"the full thin SVD), take {_f(sp['floor_ms'])} ms together: {verdict} "
                      f"the {_f(sp['needed_ms'])} ms budget. Cheaper factorizations exist "
                      "(QR for the least squares, only the leading singular triplets); they "
-                     "would not remove the back end. A smaller Hankel matrix also shrinks the "
+                     "would not remove the mode-shape back end. A smaller Hankel matrix also "
+                     "shrinks the "
                      f"SVD: with alpha = {sal}, beta = {sbe} (the paper's 5 x 5, widened so "
                      f"that order {sp['model_order']} exists with one input) the chain takes "
                      f"{_f(small_ms)} ms (SRIM's time / its time = "
@@ -2027,6 +2121,13 @@ def render_markdown(r: dict[str, Any]) -> str:
                  for k, v in g["channels"].items()]
         L += _table(["against", "b (all points)", "b (two largest)", "range"], rows)
         L.append("")
+        its = [(w["window_s"], (w["methods"]["ml"].get("ml_iterations") or [None])[-1])
+               for w in (r.get("latency") or {}).get("window_length", [])]
+        if len({n for _, n in its if n is not None}) > 1:
+            L.append("`ml` iterates until it converges, and the windows took different numbers "
+                     "of iterations (" + ", ".join(f"{n} at {s:g} s" for s, n in its) + "), so "
+                     "its exponents mix the cost per iteration with the iteration count.")
+            L.append("")
     L.append("## Not measured")
     L.append("")
     L += [f"- {x}" for x in r["not_measured"]] or ["- nothing"]

@@ -10,6 +10,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from payload_id import benchmarks
@@ -79,8 +80,16 @@ def test_every_section_ran_or_says_why_not(quick_report) -> None:
         assert "What 3x would have to fit into" in (quick_report[0] / "bench.md").read_text()
         sp = alt["split"]
         tm = {k: v["median_ms"] for k, v in sp["time"].items()}
-        assert set(tm) == {"srim_realization", "back_end", "srim_total", "paper_chain",
-                           "okid_least_squares", "era_svd", "paper_chain_small_hankel"}
+        assert set(tm) == {"srim_realization", "back_end", "frequency_back_end", "srim_total",
+                           "paper_chain", "okid_least_squares", "era_svd",
+                           "paper_chain_small_hankel"}
+        # every SRIM horizon with both back ends; the split is against the fastest of them
+        names = alt["conditions"][0]["methods"]
+        for h in benchmarks.QUICK.srim_horizons:
+            for frequency_ls in (False, True):
+                assert benchmarks._srim_name(h, frequency_ls) in names
+        srim = [k for k in names if benchmarks._is_srim_ac(k)]
+        assert sp["srim"] == min(srim, key=lambda k: names[k]["time"]["median_ms"])
         assert set(sp["chains"]) == {"paper_chain", "paper_chain_small_hankel"}
         for chain in sp["chains"].values():  # noise-free: both variants identify the payload
             assert chain["status"] == "OK" and abs(chain["mass_err_pct"]) < 1e-3, chain
@@ -143,6 +152,37 @@ def test_missing_optional_packages_are_reported_not_fatal(tmp_path, monkeypatch)
     srim = next(t for t in result["targets"] if "mdof SRIM" in t["target"])
     assert srim["met"] is None and "not measured" in srim["measured"]
     assert (tmp_path / "bench.md").exists() and (tmp_path / "bench.json").exists()
+
+
+def test_frequency_back_end_reads_the_payload_from_a_realizations_eigenvalues() -> None:
+    """The third-party rows '+ frequency LS' get the fast method's payload equations: on the
+    plant's own discrete A (any similar realization has its eigenvalues) they give the true
+    payload; with one flexible frequency (two unknowns) they give none, not a guess."""
+    from payload_id.model import (PAPER_PLANT, ManipulatorModel, discrete_state_space,
+                                  full_state_sensors)
+
+    sensors = full_state_sensors(2)
+    alts = benchmarks._Alternatives(sensors)
+    a = discrete_state_space(ManipulatorModel(PAPER_PLANT), sensors, benchmarks.DT).a
+    # an orthogonal similarity transform changes nothing (a badly conditioned one would move
+    # the eigenvalues near the rigid mode's Jordan block at 1)
+    q, _ = np.linalg.qr(np.random.default_rng(3).normal(size=a.shape))
+    out = alts.frequency_payload(q.T @ a @ q)
+    assert out["mass"] == pytest.approx(PAPER_PLANT.payload_mass, rel=1e-7)
+    assert out["inertia"] == pytest.approx(PAPER_PLANT.payload_inertia, rel=1e-7)
+    assert out["omegas"] == pytest.approx(benchmarks._true_flexible_omegas(), rel=1e-9)
+    # the rigid pair, the first flexible mode's pair, and two real poles where the 990 rad/s
+    # mode was: one frequency left
+    mu = np.linalg.eigvals(a)
+    first = min((m for m in mu if m.imag > 1e-9), key=lambda m: abs(np.log(m)))
+    rot = np.array([[first.real, -first.imag], [first.imag, first.real]])
+    blocks = np.zeros((6, 6))
+    blocks[:2, :2] = [[1.0, benchmarks.DT], [0.0, 1.0]]
+    blocks[2:4, 2:4] = rot
+    blocks[4:, 4:] = np.diag([0.5, 0.4])
+    one = alts.frequency_payload(blocks)
+    assert one["omegas"] == pytest.approx(benchmarks._true_flexible_omegas()[:1], rel=1e-9)
+    assert math.isnan(one["mass"]) and math.isnan(one["inertia"])
 
 
 def test_srim_noise_sentence_follows_the_comparison_rows() -> None:
