@@ -111,7 +111,7 @@ FULL = Plan(
     name="full", repeats=7, windows=(0.5, 1.8, 5.0, 10.0), orders=(2, 4, 8, 16, 32, 64, 128),
     gauges=(1, 3, 6, 10), noise=0.05, memory_windows=(1.8, 10.0),
     alt_excitations=("paper", "prbs"), alt_noise=(0.0, 1e-3, 0.05), alt_seeds=5,
-    srim_horizons=(2, 5, 10, 20, 50), srim_full_horizon=20, okid_era=(30, 14, 15),
+    srim_horizons=(2, 5, 10, 20, 50, 100), srim_full_horizon=20, okid_era=(30, 14, 15),
     n4sid_rows=(5, 10), mdof_defaults=True, sim_steps=5000, node_seconds=5.0,
     dds_runs=((1.0, 13.8), (2.0, 13.8), (5.0, 13.8), (10.0, 13.8), (0.0, 13.8)),
     bag_seconds=30.0)
@@ -1091,11 +1091,14 @@ def _srim_verdict(conditions: list[dict[str, Any]]) -> dict[str, Any]:
                         "met_vs_as_accurate": bool(ratio >= TARGET_SRIM_SPEEDUP
                                                    and err(ours_v) <= err(v2))})
         else:
-            best_k, best_v = min(srim, key=lambda kv: (err(kv[1]), ms(kv[1])))
             row.update({"srim_as_accurate": None, "srim_as_accurate_ms": None,
-                        "srim_most_accurate": best_k,
-                        "srim_most_accurate_err_pct": raw(best_v),
                         "speedup_vs_as_accurate": None, "met_vs_as_accurate": None})
+        # C: against the most accurate SRIM configuration (what SRIM's best accuracy costs)
+        best_k, best_v = min(srim, key=lambda kv: (err(kv[1]), ms(kv[1])))
+        row.update({"srim_most_accurate": best_k, "srim_most_accurate_ms": ms(best_v),
+                    "srim_most_accurate_err_pct": raw(best_v),
+                    "speedup_vs_most_accurate": ms(best_v) / ms(ours_v),
+                    "as_accurate_as_most_accurate": bool(err(ours_v) <= err(best_v))})
         row["met"] = row["met_vs_fastest"]
         rows.append(row)
     return {"rule": f"per condition, against the fastest mdof SRIM (A,C) configuration: the "
@@ -1104,9 +1107,10 @@ def _srim_verdict(conditions: list[dict[str, Any]]) -> dict[str, Any]:
                     f"the seeds; errors below {100 * EQUAL_ERROR_FLOOR:g} % count as equal; no "
                     f"physical estimate = infinite), ratio t_SRIM / t_ours; beside it, the "
                     f"cheapest SRIM (A,C) configuration whose error is equal to or smaller than "
-                    f"that method's (or: none reaches it). Met (strict) when t_SRIM / t_ours >= "
-                    f"{TARGET_SRIM_SPEEDUP:g} against the fastest SRIM configuration, at equal or "
-                    f"better accuracy, in every condition",
+                    f"that method's (or: none reaches it); and the ratio to the most accurate "
+                    f"SRIM (A,C) configuration (what SRIM's best accuracy costs). Met (strict) "
+                    f"when t_SRIM / t_ours >= {TARGET_SRIM_SPEEDUP:g} against the fastest SRIM "
+                    f"configuration, at equal or better accuracy, in every condition",
             "rows": rows, "met": bool(rows) and all(r["met"] for r in rows)}
 
 
@@ -1558,6 +1562,10 @@ def evaluate_targets(result: dict[str, Any]) -> list[dict[str, Any]]:
                      f"{r['speedup_vs_as_accurate']:.2f}x")
             else:
                 b = _none_as_accurate(r)
+            if r.get("srim_most_accurate") and r["srim_most_accurate"] != r.get("srim_as_accurate"):
+                b += (f"; vs the most accurate SRIM, {r['srim_most_accurate']} "
+                      f"({_f(r['srim_most_accurate_ms'])} ms): {r['speedup_vs_most_accurate']:.2f}x"
+                      f"{', ours more accurate' if r['as_accurate_as_most_accurate'] else ''}")
             parts.append(f"{cond}: {a}; {b}")
         sp = alt.get("split")
         if sp and "error" not in sp:
@@ -1924,11 +1932,17 @@ def render_markdown(r: dict[str, Any]) -> str:
                              x.get("ours") or f"none ({x.get('ours_best')} is the most accurate)",
                              x.get("ours_ms"), _err_text(x.get("ours_err_pct")),
                              x.get("speedup_vs_fastest"), x["met_vs_fastest"], b_cfg, b_ms, b_err,
-                             b_ratio] + ([x.get("speedup_vs_full")] if full_name else []))
+                             b_ratio, x.get("srim_most_accurate"),
+                             x.get("srim_most_accurate_ms"),
+                             _err_text(x.get("srim_most_accurate_err_pct")),
+                             x.get("speedup_vs_most_accurate"),
+                             x.get("as_accurate_as_most_accurate")]
+                        + ([x.get("speedup_vs_full")] if full_name else []))
             L += _table(["condition", "fastest SRIM (A,C)", "ms", "payload error",
                          "fastest payload_id as accurate", "ms", "payload error", "speed-up",
                          "met (strict)", "cheapest SRIM (A,C) as accurate as it", "ms",
-                         "payload error", "speed-up"]
+                         "payload error", "speed-up", "most accurate SRIM (A,C)", "ms",
+                         "payload error", "speed-up", "ours as accurate"]
                         + ([f"speed-up vs {full_name}"] if full_name else []), rows)
             L.append("")
         sp = alt.get("split")

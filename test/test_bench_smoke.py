@@ -198,3 +198,37 @@ def test_srim_noise_sentence_follows_the_comparison_rows() -> None:
     assert "prbs, noise 0.001" in text and "paper, noise 0.05" not in text
     assert benchmarks._noisy_srim_text({"rows": none["rows"][:1]}) == ""
     assert benchmarks._noisy_srim_text(None) == ""
+
+
+def test_srim_verdict_compares_against_the_fastest_the_as_accurate_and_the_most_accurate() -> None:
+    """The three comparisons of the SRIM target on one synthetic condition: the fastest SRIM
+    configuration (0.5 ms, 30 % off), the cheapest as accurate as ours (none: the best SRIM is
+    0.2 % off, ours 0.02 %), the most accurate (20 ms); a faster payload_id method that is
+    less accurate than the fastest SRIM is not the one compared."""
+    def row(ms, err):
+        return {"time": {"median_ms": ms}, "payload_err_pct_median": err}
+
+    methods = {"payload_id paper": row(2.0, None),            # no physical estimate
+               "payload_id frequency": row(5.0, 0.02),
+               "payload_id modal": row(1.0, 50.0),             # fast, but worse than SRIM
+               benchmarks._srim_name(2, False): row(0.5, 30.0),
+               benchmarks._srim_name(50, True): row(20.0, 0.2),
+               "mdof SRIM h=20 (A,B,C,D)": row(100.0, 30.0)}
+    sv = benchmarks._srim_verdict([{"excitation": "paper", "noise": 0.05, "methods": methods}])
+    (r,) = sv["rows"]
+    assert r["srim_fastest"] == benchmarks._srim_name(2, False) and r["srim_fastest_ms"] == 0.5
+    assert r["ours"] == "payload_id frequency"
+    assert r["speedup_vs_fastest"] == pytest.approx(0.1) and not r["met"] and not sv["met"]
+    assert r["srim_as_accurate"] is None and r["speedup_vs_as_accurate"] is None
+    assert r["srim_most_accurate"] == benchmarks._srim_name(50, True)
+    assert r["speedup_vs_most_accurate"] == pytest.approx(4.0)
+    assert r["as_accurate_as_most_accurate"] is True
+    assert r["speedup_vs_full"] == pytest.approx(20.0)
+    # an SRIM configuration as accurate as ours turns the second comparison on
+    methods[benchmarks._srim_name(100, True)] = row(60.0, 0.01)
+    (r,) = benchmarks._srim_verdict([{"excitation": "paper", "noise": 0.05,
+                                      "methods": methods}])["rows"]
+    assert r["srim_as_accurate"] == benchmarks._srim_name(100, True)
+    assert r["speedup_vs_as_accurate"] == pytest.approx(12.0) and r["met_vs_as_accurate"] is False
+    assert r["srim_most_accurate"] == benchmarks._srim_name(100, True)
+    assert r["as_accurate_as_most_accurate"] is False
