@@ -46,6 +46,26 @@ def _check_params_file(context, params_path, shipped_dir):
     return []
 
 
+def _check_recorder(context, record):
+    """With record:=true, stop the launch when the MCAP storage plugin is missing: ros2 bag
+    record builds its -s choices from the registered writers (ros2bag/verb/record.py), so
+    '-s mcap' would exit at once on an argparse error, and the simulator would wait its
+    wait_timeout for the second subscriber before starting without a recording."""
+    if record.perform(context).lower() not in ('true', '1'):
+        return []
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        get_package_share_directory('rosbag2_storage_mcap')
+    except PackageNotFoundError:
+        raise RuntimeError(
+            "record:=true records with 'ros2 bag record -s mcap', which needs the MCAP storage "
+            "plugin, and rosbag2_storage_mcap is not installed: sudo apt install "
+            "ros-$ROS_DISTRO-rosbag2-storage-mcap (or rosdep install --from-paths src "
+            "--ignore-src: package.xml lists it), or record without record:=true") from None
+    return []
+
+
 def _namespace_prefix(namespace):
     """'' for the root namespace, else '/ns' (leading/trailing slashes normalised)."""
     return PythonExpression([
@@ -95,6 +115,7 @@ def generate_launch_description():
             description='output directory of the recording (must not exist); '
                         'empty: payload_id_<date-time>'),
         OpaqueFunction(function=_check_params_file, args=[params_path, shipped_dir]),
+        OpaqueFunction(function=_check_recorder, args=[record]),
         Node(
             package=PACKAGE, executable='simulator', name='simulator',
             namespace=namespace, output='screen',

@@ -1298,7 +1298,8 @@ def test_launch_stops_on_a_params_file_that_does_not_exist(launch_description, t
     """launch_ros only warns about a missing parameter file and starts the nodes on their
     built-in defaults; the launch file's check runs before them and stops the launch."""
     ld = launch_description
-    (check,) = [a for a in ld.entities if isinstance(a, OpaqueFunction)]
+    (check,) = [a for a in ld.entities if isinstance(a, OpaqueFunction)
+                and a.kwargs["function"].__name__ == "_check_params_file"]
     first_node = next(i for i, a in enumerate(ld.entities) if isinstance(a, Node))
     assert ld.entities.index(check) < first_node
     mine = tmp_path / "mine.yaml"
@@ -1310,6 +1311,43 @@ def test_launch_stops_on_a_params_file_that_does_not_exist(launch_description, t
         check.execute(_launch_ctx(ld, params_file="paper_strain_gauge.yaml"))
     with pytest.raises(RuntimeError, match=r"shipped files in /opt/ws/install/"):
         check.execute(_launch_ctx(ld, params_file=str(tmp_path / "typo.yaml")))
+
+
+def test_launch_with_record_stops_without_the_mcap_storage_plugin(launch_description,
+                                                                  monkeypatch):
+    """ros2 bag record -s mcap exits at once without the rosbag2_storage_mcap plugin (its -s
+    choices are the registered writers), and the simulator would then wait wait_timeout for
+    a recorder: with record:=true the launch stops first and says what to install. The fake
+    is ament_index_python.packages (packages.py: get_package_share_directory raises
+    PackageNotFoundError, a KeyError)."""
+    ld = launch_description
+    (check,) = [a for a in ld.entities if isinstance(a, OpaqueFunction)
+                and a.kwargs["function"].__name__ == "_check_recorder"]
+    first_node = next(i for i, a in enumerate(ld.entities) if isinstance(a, Node))
+    assert ld.entities.index(check) < first_node
+    installed = set()
+
+    class PackageNotFoundError(KeyError):
+        pass
+
+    def get_package_share_directory(name):
+        if name not in installed:
+            raise PackageNotFoundError(f"package '{name}' not found")
+        return f"/opt/ros/humble/share/{name}"
+
+    packages = types.ModuleType("ament_index_python.packages")
+    packages.PackageNotFoundError = PackageNotFoundError
+    packages.get_package_share_directory = get_package_share_directory
+    monkeypatch.setitem(sys.modules, "ament_index_python", types.ModuleType("ament_index_python"))
+    monkeypatch.setitem(sys.modules, "ament_index_python.packages", packages)
+    for off in ("false", "False", "0"):  # not recording: the plugin is not needed
+        assert check.execute(_launch_ctx(ld, record=off)) == []
+    for on in ("true", "True", "1"):
+        with pytest.raises(RuntimeError, match=r"needs the MCAP storage plugin.*apt install "
+                                               r"ros-\$ROS_DISTRO-rosbag2-storage-mcap"):
+            check.execute(_launch_ctx(ld, record=on))
+    installed.add("rosbag2_storage_mcap")
+    assert check.execute(_launch_ctx(ld, record="true")) == []
 
 
 @pytest.mark.parametrize("namespace, prefix", [("", ""), ("arm1", "/arm1"), ("/arm1/", "/arm1"),
