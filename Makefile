@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-humble test-jazzy test-newest test-stack bench venv clean
+.PHONY: demo test test-humble test-jazzy test-newest test-stack test-humble-bare bench venv clean
 
 venv: $(STAMP)
 
@@ -44,6 +44,15 @@ test-stack:
 	.venv-$(STACK)/bin/python -m pip install --quiet --upgrade pip
 	.venv-$(STACK)/bin/python -m pip install --quiet -c .ci/$(STACK)-constraints.txt -e '.[dds,bag,plot,test]'
 	.venv-$(STACK)/bin/python -m pytest -q test
+
+# the suite as `colcon test` runs it on Humble: package.xml's Python dependencies only (no
+# extras), Humble's numpy / scipy and Ubuntu 22.04's pytest 6.2.5; the tests that need an extra
+# skip, each naming it (test/optional.py), and the rest must pass
+test-humble-bare:
+	$(HUMBLE_PYTHON) -m venv --clear .venv-humble-bare
+	.venv-humble-bare/bin/python -m pip install --quiet --upgrade pip
+	.venv-humble-bare/bin/python -m pip install --quiet -c .ci/humble-constraints.txt -e . 'pytest==6.2.5'
+	.venv-humble-bare/bin/python -m pytest -q test
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'

@@ -4,11 +4,16 @@ ROS 2 users: ``colcon build`` then ``ros2 run payload_id simulator`` / ``identif
 Python users: ``pip install .[dds,bag,plot,test]`` then ``payload-id demo``.
 rclpy is never a pip dependency: on a ROS 2 system it comes from the ROS 2 installation.
 """
+import os
+import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = "payload_id"
+# the extras are defined once, in the package (its install hints name their packages)
+EXTRAS = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), package_name,
+                                     "extras.py"))["EXTRAS"]
 
 setup(
     name=package_name,
@@ -23,15 +28,7 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["setuptools", "numpy>=1.21", "scipy>=1.8", "PyYAML>=5.4"],
-    extras_require={
-        # threadpoolctl: one BLAS thread in node processes and replays (same bits everywhere)
-        "dds": ["cyclonedds>=11", "threadpoolctl>=3"],
-        "bag": ["rosbags>=0.11", "mcap>=1.6", "zstandard", "threadpoolctl>=3"],
-        "plot": ["matplotlib>=3.5"],
-        # colcon: test_colcon.py builds the package as a ROS 2 workspace does
-        "test": ["pytest>=7", "threadpoolctl>=3", "colcon-core>=0.15", "colcon-ros>=0.4"],
-        "bench": ["mdof>=0.0.23", "nfoursid>=1.0", "threadpoolctl>=3"],
-    },
+    extras_require=EXTRAS,
     zip_safe=True,
     maintainer="payload_id developers",
     maintainer_email="payload-id@example.com",

@@ -17,16 +17,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from mcap.reader import make_reader
-from rosbags.highlevel import AnyReader
-from rosbags.interfaces import QosDurability, QosHistory, QosReliability
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from optional import require_extra
 
-from payload_id.bag.reader import BagReader, BagWarning, open_bag
-from sqlite_bags import write_humble_db3
-from payload_id.bag.writer import INFINITE_DURATION, BagError, BagWriter, qos_profile
-from payload_id.nodes import samples
+require_extra("bag")
+from mcap.reader import make_reader  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.interfaces import QosDurability, QosHistory, QosReliability  # noqa: E402
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from payload_id.bag.reader import BagReader, BagWarning, open_bag  # noqa: E402
+from sqlite_bags import write_humble_db3  # noqa: E402
+from payload_id.bag.writer import INFINITE_DURATION, BagError, BagWriter, qos_profile  # noqa: E402
+from payload_id.nodes import samples  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = get_typestore(Stores.ROS2_HUMBLE)

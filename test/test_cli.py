@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from optional import needs_extra
 
 
 def run(*args, cwd=None):
@@ -122,15 +123,24 @@ def test_cli_without_the_optional_extras_names_the_extra_to_install(tmp_path):
         assert "Traceback" not in r.stderr
     csv = tmp_path / "rec.csv"
     assert run("simulate", str(csv)).returncode == 0 and csv.exists()
-    # an installed package that fails inside (here a missing submodule) is a real error, not
-    # "install the extra": the traceback names the module
-    broken = code.replace("('mcap', 'rosbags', 'zstandard', 'cyclonedds')", "('rosbags.rosbag2',)")
-    r = subprocess.run([sys.executable, "-c", broken, "replay", str(tmp_path / "bag")],
+    r = run("identify", str(csv), "--method", "modal")
+    assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
+
+
+@needs_extra("bag")
+def test_an_installed_extra_that_fails_inside_is_a_real_error_not_install_advice(tmp_path):
+    # a missing submodule of an installed package: the traceback names the module, and no
+    # "install the extra" advice hides it
+    code = ("import sys\n"
+            "sys.modules['rosbags.rosbag2'] = None\n"
+            "from payload_id.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))\n")
+    root = str(Path(__file__).resolve().parent.parent)
+    env = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    r = subprocess.run([sys.executable, "-c", code, "replay", str(tmp_path / "bag")],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
     assert r.returncode != 0 and "rosbags.rosbag2" in r.stderr and "extra" not in r.stderr, \
         r.stderr
-    r = run("identify", str(csv), "--method", "modal")
-    assert r.returncode == 0 and "OK" in r.stdout, r.stdout + r.stderr
 
 
 @pytest.mark.parametrize("argv,text", [
@@ -272,6 +282,7 @@ def test_a_closed_stdout_pipe_ends_the_command_quietly(tmp_path):
     assert json.loads(out.read_text())["status"] == "OK"           # written before printing
 
 
+@needs_extra("bag")
 def test_report_outputs_keep_their_suffix_and_so_off_the_inputs(tmp_path):
     # `--json rec.csv` had replaced the record with the estimate, `replay BAG --json
     # BAG/x.mcap` the recording: a report output must have its own suffix, checked before work
@@ -405,6 +416,7 @@ def test_a_channel_mismatch_says_where_the_sensor_configuration_came_from(tmp_pa
     assert r.returncode == 2 and "(the sensors of " in r.stderr, r.stderr
 
 
+@needs_extra("bag")  # replay is one of the commands
 def test_an_integer_for_a_double_parameter_is_refused_everywhere_as_rclpy_refuses_it(tmp_path):
     """`length: 1` / `-p window:=2` stop a node under ROS 2 (a statically typed DOUBLE gets an
     INTEGER); the built-in runtime, identify, simulate and replay had accepted them, so a file

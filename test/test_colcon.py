@@ -20,10 +20,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from optional import needs_extra, require_extra
 
-from processes import ROOT as REPO, random_domain
-from payload_id.config import DEFAULT_MSG_CONFIG
-from payload_id.ros.processes import NodePair, node_env, run_node_pair
+require_extra("test")  # colcon-core and colcon-ros build the package
+from processes import ROOT as REPO, random_domain  # noqa: E402
+from payload_id.config import DEFAULT_MSG_CONFIG  # noqa: E402
+from payload_id.ros.processes import NodePair, node_env, run_node_pair  # noqa: E402
 
 PACKAGE = "payload_id"
 #: the console scripts of setup.py, which ros2 run finds in <prefix>/lib/payload_id
@@ -142,6 +144,7 @@ def test_colcon_build_installs_what_ros2_run_and_ros2_launch_look_up(tmp_path) -
     assert (tmp_path / "ws" / "build" / PACKAGE / "pytest.xml").is_file()
 
 
+@needs_extra("dds")  # the installed nodes run on the built-in DDS runtime here
 def test_installed_simulator_and_identifier_identify_the_payload(tmp_path) -> None:
     """`ros2 run payload_id identifier` + `ros2 run payload_id simulator` from the install
     space (built-in DDS runtime, loopback), each given the installed params file as

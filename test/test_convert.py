@@ -7,7 +7,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_typestore
+from optional import require_extra
+
+require_extra("bag")
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from payload_id.nodes.samples import (
     DiagnosticSample,

@@ -25,7 +25,9 @@ if str(ROOT) not in sys.path:  # when run as a helper script
 
 import pytest  # noqa: E402
 
-pytest.importorskip("cyclonedds")
+from optional import require_extra  # noqa: E402
+
+require_extra("dds")
 
 from payload_id.nodes.samples import (  # noqa: E402
     TOPIC_DIAGNOSTICS,

@@ -7,7 +7,10 @@ import random
 import numpy as np
 import pytest
 
-pytest.importorskip("cyclonedds")
+from optional import require_extra  # noqa: E402
+
+require_extra("dds")
+require_extra("bag")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from rosbags.typesys.base import Nodetype  # noqa: E402
 

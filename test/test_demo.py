@@ -17,9 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
+from optional import require_extra
 
-pytest.importorskip("cyclonedds", reason="the demo needs the built-in DDS runtime")
+require_extra("dds")  # the demo runs on the built-in DDS runtime
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_TIMEOUT_S = 120.0

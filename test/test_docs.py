@@ -13,6 +13,7 @@ import os
 import re
 from pathlib import Path
 
+from optional import needs_extra
 from processes import ROOT as REPO, repository_files
 
 
@@ -97,6 +98,7 @@ def test_accuracy_doc_example_runs_each_method_it_names(tmp_path) -> None:
         assert est.covariance.shape == (2, 2) and isinstance(est.quality, dict)
 
 
+@needs_extra("bag")
 def test_bags_doc_example_replays_a_bag_equal_to_its_live_estimates(tmp_path) -> None:
     """docs/bags.md's Python block on the reference bag (as ``run1``): it prints one line per
     window, writes windows.json, and the replay gives the live identifier's estimates: bit for
@@ -120,6 +122,7 @@ def test_bags_doc_example_replays_a_bag_equal_to_its_live_estimates(tmp_path) ->
     assert "; EQUAL" in said and "DIFFERENT" not in said, said
 
 
+@needs_extra("bag")
 def test_reference_bag_readme_example_replays_it() -> None:
     """bags/README.md's Python block, from the repository root as its paths are."""
     (block,) = python_blocks(REPO / "bags" / "README.md")

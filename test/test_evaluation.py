@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from optional import needs_extra
 
 from payload_id.evaluation.metrics import absolute_errors, paper_metrics, parameter_metrics
 from payload_id.evaluation.montecarlo import (MonteCarloConfig, Progress, load_results,
@@ -351,6 +352,7 @@ def test_monte_carlo_config_validation_and_progress():
 
 
 # --- reproduce and the commands ---------------------------------------------------------------
+@needs_extra("plot")
 def test_reproduce_writes_every_table_and_figure(tmp_path, capsys):
     from payload_id.cli import main
     from payload_id.evaluation.reproduce import FIGURES

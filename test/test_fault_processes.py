@@ -21,8 +21,9 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("cyclonedds", reason="cyclonedds is not importable: the built-in DDS "
-                                         "runtime cannot run (pip install cyclonedds)")
+from optional import require_extra  # noqa: E402
+
+require_extra("dds")  # the built-in DDS runtime runs the node processes
 
 from processes import (  # noqa: E402
     PARAMS_FULL,

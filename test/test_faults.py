@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from optional import needs_extra
 
 from payload_id.nodes.alignment import CLOCK_RESET_MESSAGES
 from payload_id.nodes.identifier import IdentifierNode
@@ -522,6 +523,7 @@ def test_no_pickle_eval_or_unsafe_yaml_in_the_package():
     assert found == []
 
 
+@needs_extra("dds")
 def test_shipped_dds_config_is_loopback_only():
     from payload_id.ros.dds.runtime import LOOPBACK_CONFIG
 
@@ -548,6 +550,7 @@ CYCLONEDDS_010_ATTRIBUTES = {
 }
 
 
+@needs_extra("dds")
 def test_shipped_dds_config_parses_in_cyclonedds_0_10():
     # ROS 2 processes given it as CYCLONEDDS_URI (--loopback on rclpy, the demo's advice for
     # `ros2 topic echo`) parse it with CycloneDDS 0.10: NetworkInterface/@allow_multicast and

@@ -56,18 +56,33 @@ def test_package_xml_and_setup_py_agree():
         assert f'"{script} = ' in setup
 
 
-def test_cli_optional_packages_are_in_the_extras_they_name():
+def test_cli_optional_packages_are_in_the_extras_they_name(tmp_path):
     # payload_id.extras.OPTIONAL_PACKAGES tells a user which extra to install: it must agree with
-    # setup.py's extras_require
-    from payload_id.extras import OPTIONAL_PACKAGES
+    # the extras setup.py declares, which are payload_id.extras.EXTRAS (one place); checked on
+    # the metadata setuptools writes from setup.py
+    import subprocess
+    import sys
 
-    tree = ast.parse((ROOT / "setup.py").read_text())
-    extras = next(kw.value for node in ast.walk(tree) if isinstance(node, ast.Call)
-                  for kw in node.keywords if kw.arg == "extras_require")
+    from payload_id.extras import EXTRAS, OPTIONAL_PACKAGES, install_hint
+
+    done = subprocess.run([sys.executable, "setup.py", "-q", "egg_info", "--egg-base",
+                           str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    written: dict[str, list[str]] = {}
+    section = None
+    for line in (tmp_path / "payload_id.egg-info" / "requires.txt").read_text().splitlines():
+        if line.startswith("["):
+            section = line.strip("[]")
+            written[section] = []
+        elif line.strip() and section is not None:
+            written[section].append(line.strip())
+    assert written == {k: list(v) for k, v in EXTRAS.items()}
     declared = {k: {re.split(r"[<>=!~\[; ]", v, maxsplit=1)[0].lower() for v in vals}
-                for k, vals in ast.literal_eval(extras).items()}
+                for k, vals in EXTRAS.items()}
     for package, extra in OPTIONAL_PACKAGES.items():
         assert package in declared.get(extra, set()), (package, extra, declared)
+        # the hint a colcon user follows names the package itself
+        assert package in install_hint(extra), (package, install_hint(extra))
 
 
 def test_the_license_file_is_the_license_the_metadata_names():

@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 import yaml
 
-pytest.importorskip("rosbags", reason="rosbags is not importable (pip install 'payload_id[bag]')")
-pytest.importorskip("mcap", reason="mcap is not importable (pip install 'payload_id[bag]')")
+from optional import require_extra  # noqa: E402
+
+require_extra("bag")
 
 from mcap.reader import make_reader  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
