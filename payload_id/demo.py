@@ -498,7 +498,7 @@ def _summary(result: DemoResult, method: str, args: argparse.Namespace, say: Any
             "data but ERROR or far off at 5 % noise:\n"
             "    `payload-id demo --compare paper` runs it beside, `payload-id sensitivity` "
             "tabulates it against the noise level;\n"
-            "    'frequency' is the fast one (3-8 ms a window, linear model only: "
+            "    'frequency' is the fast one (3-10 ms a window, linear model only: "
             "`--compare frequency`).")
     codes = ", ".join(f"{k} {'killed' if v is None else v}" for k, v in
                       result.exit_codes.items())
